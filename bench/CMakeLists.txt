@@ -1,0 +1,1 @@
+# Benchmarks: programs that print numbers. Not run by ctest.

@@ -1,0 +1,1 @@
+# General finite-strain FE core. Never includes the arm model.

@@ -1,0 +1,53 @@
+#pragma once
+// Linear tetrahedral meshes with named regions and boundary sets. Coordinates in mm.
+#include <Eigen/Dense>
+#include <array>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace prestretch::fe {
+
+struct Mesh {
+  Eigen::Matrix3Xd nodes;                         // reference coordinates, one column per node
+  std::vector<std::array<int, 4>> tets;           // node indices, positive volume
+  std::vector<int> tet_region;                    // region index per tet
+  std::vector<std::string> region_names;          // region index -> name
+  std::map<std::string, std::vector<int>> node_sets;                  // sorted, unique
+  std::map<std::string, std::vector<std::array<int, 3>>> face_sets;   // boundary triangles
+
+  int num_nodes() const { return static_cast<int>(nodes.cols()); }
+  int num_tets() const { return static_cast<int>(tets.size()); }
+  int region(const std::string& name) const;      // throws naming the regions there are
+  const std::vector<int>& node_set(const std::string& name) const;  // throws likewise
+};
+
+// Signed volume of a tet (positive for the orientation the solver expects).
+double tet_volume(const Eigen::Matrix3Xd& nodes, const std::array<int, 4>& tet);
+
+// Throws std::invalid_argument naming the first inverted or degenerate element, out-of-range node
+// indices or a region index without a name.
+void check_mesh(const Mesh& mesh);
+
+// Gmsh .msh 4.1 ASCII: 4-node tets (type 4) become elements, their physical volume groups regions;
+// physical surface/curve/point groups become node_sets (and face_sets for triangles).
+// Errors name the file and line.
+Mesh read_gmsh(const std::filesystem::path& path);
+
+// An axis-aligned box split into nx*ny*nz hexahedra of 6 tets each (conforming). One region
+// "solid"; node and face sets "xmin", "xmax", "ymin", "ymax", "zmin", "zmax".
+Mesh box_mesh(const Eigen::Vector3d& lower, const Eigen::Vector3d& upper, int nx, int ny, int nz);
+
+// A spindle (fusiform muscle) along +z of the given length and belly radius (mm), tapering to
+// tendon radius at both ends. Regions "tendon_proximal", "transition_proximal", "belly",
+// "transition_distal", "tendon_distal"; node sets "origin" (z = 0 end) and "insertion" (z = length).
+// `refinement` scales the element count (about 5k tets at 1, ~refinement^3 growth).
+struct SpindleOptions {
+  double length = 100.0, belly_radius = 10.0, tendon_radius = 3.0;
+  double tendon_fraction = 0.15, transition_fraction = 0.05;   // of the length, each end
+  double refinement = 1.0;
+};
+Mesh spindle_mesh(const SpindleOptions& options);
+
+}  // namespace prestretch::fe

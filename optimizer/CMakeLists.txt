@@ -1,0 +1,1 @@
+# SLSQP on the metamodel.

@@ -1,0 +1,1 @@
+# Study runner: study file, store, workers, verification loop, report.

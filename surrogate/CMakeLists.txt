@@ -1,0 +1,1 @@
+# Hardy-multiquadric RBF metamodel.

@@ -1,0 +1,31 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# prestretch_test(NAME SOURCES a.cpp ... LIBS prestretch::doe ...)
+function(prestretch_test name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS;LABELS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE GTest::gtest_main ${ARG_LIBS})
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST
+                       WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+                       PROPERTIES LABELS "${ARG_LABELS}")
+endfunction()
+
+# The command-line tool is exercised by shell scripts: prestretch_cli_test(NAME script.sh)
+function(prestretch_cli_test name script)
+  add_test(NAME ${name} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${script} $<TARGET_FILE:prestretch>
+           ${PROJECT_SOURCE_DIR})
+  set_tests_properties(${name} PROPERTIES LABELS cli)
+endfunction()
+
+# --- doe ---
+prestretch_test(test_design_table SOURCES test_design_table.cpp LIBS prestretch::doe)
+
+# --- surrogate ---
+
+# --- sensitivity, optimizer, backends ---
+
+# --- fe core ---
+
+# --- study ---
