@@ -19,6 +19,8 @@ function(prestretch_cli_test name script)
   set_tests_properties(${name} PROPERTIES LABELS cli)
 endfunction()
 
+add_test(NAME layering COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_layering.sh ${PROJECT_SOURCE_DIR})
+
 # --- doe ---
 prestretch_test(test_design_table SOURCES test_design_table.cpp LIBS prestretch::doe)
 
