@@ -23,6 +23,7 @@ add_test(NAME layering COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_layering.s
 
 # --- doe ---
 prestretch_test(test_design_table SOURCES test_design_table.cpp LIBS prestretch::doe)
+prestretch_test(test_doe_sobol SOURCES test_doe_sobol.cpp LIBS prestretch::doe)
 
 # --- surrogate ---
 
