@@ -1,0 +1,98 @@
+#pragma once
+// A quasi-static finite-strain problem on a Tet4 mesh: regions with the muscle-tendon law,
+// fibre directions, Dirichlet conditions, dead surface tractions, gravity, an optional rigid
+// hinge (a rigid body rotating about a fixed axis that carries a node set), and a sequence of
+// load steps whose targets are ramped linearly from the previous step's end values.
+// Units: mm, N, MPa, t (tonne), s; angles in radians, moments in N·mm.
+#include <Eigen/Dense>
+#include <array>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "fe_backend/fe/material.hpp"
+#include "fe_backend/fe/mesh.hpp"
+
+namespace prestretch::fe {
+
+// Material and fibre direction of one mesh region (matched by name to Mesh::region_names).
+struct RegionSetup {
+  std::string name;
+  MaterialParameters material;
+  Eigen::Vector3d fibre = Eigen::Vector3d::UnitZ();   // reference direction, normalized on use
+  double density = 1.06e-9;                           // t/mm³ (muscle)
+};
+
+// Prescribed displacement on a node set. Components with fixed[c] == false are free.
+// The prescribed value is `displacement` times the current LoadValues::displacement_scale,
+// so a step ramps it by ramping the scale.
+struct DirichletCondition {
+  std::string node_set;
+  std::array<bool, 3> fixed{true, true, true};
+  Eigen::Vector3d displacement = Eigen::Vector3d::Zero();   // mm, at scale 1
+};
+
+// Dead traction on reference boundary triangles (MPa = N/mm² of reference area), times the current
+// LoadValues::traction_scale.
+struct Traction {
+  std::string face_set;
+  Eigen::Vector3d traction = Eigen::Vector3d::Zero();
+};
+
+// A rigid body rotating about the fixed axis through `axis_point` along `axis_direction`.
+// The nodes of `node_set` are carried: x = c + R(θ)(X − c) (Rodrigues), so they add no
+// unknowns; θ is one extra unknown (moment mode) or prescribed (angle mode). θ is measured from
+// the reference configuration, positive by the right-hand rule about axis_direction.
+// The body's own weight (mass at centre_of_mass, carried) is loaded by the step's gravity.
+struct RigidHinge {
+  std::string node_set;
+  Eigen::Vector3d axis_point = Eigen::Vector3d::Zero();
+  Eigen::Vector3d axis_direction = Eigen::Vector3d::UnitZ();   // normalized on use
+  double mass = 0.0;                                            // t
+  Eigen::Vector3d centre_of_mass = Eigen::Vector3d::Zero();     // reference position, mm
+};
+
+enum class HingeMode { moment, angle };
+
+// Every quantity a load step ramps. A State carries the values reached so far.
+struct LoadValues {
+  std::vector<FibreLoad> fibre;        // per region index (pre-stretch ε_pre, activation α)
+  Eigen::Vector3d gravity = Eigen::Vector3d::Zero();   // mm/s²
+  double traction_scale = 0.0;
+  double displacement_scale = 0.0;
+  HingeMode hinge_mode = HingeMode::moment;
+  double hinge_moment = 0.0;           // N·mm about the axis (moment mode)
+  double hinge_angle = 0.0;            // rad (angle mode)
+};
+
+// One load step: the targets reached at its end. Unset targets keep the previous values.
+// Switching the hinge from angle to moment mode ramps the moment from the reaction moment at the
+// end of the previous step (so "hold the angle, then keep the moment that held it" is two steps).
+struct LoadStep {
+  std::string name;
+  std::map<std::string, FibreLoad> fibre;        // region name -> target
+  std::optional<Eigen::Vector3d> gravity;        // mm/s²
+  std::optional<double> traction_scale;
+  std::optional<double> displacement_scale;
+  std::optional<double> hinge_moment;            // N·mm: puts the hinge in moment mode
+  std::optional<double> hinge_angle;             // rad: puts the hinge in angle mode
+  int increments = 10;                           // initial number of equal increments
+};
+
+struct Problem {
+  Mesh mesh;
+  std::vector<RegionSetup> regions;              // one per mesh region, any order (by name)
+  std::vector<Eigen::Vector3d> tet_fibre;        // optional per-tet fibre field (overrides region)
+  std::vector<DirichletCondition> dirichlet;
+  std::vector<Traction> tractions;
+  std::optional<RigidHinge> hinge;
+  std::vector<LoadStep> steps;
+};
+
+// Throws std::invalid_argument naming the region, set, step or field that is wrong: missing region
+// setups, unknown node/face sets, zero fibre vectors, invalid material parameters, a node both
+// carried by the hinge and prescribed, hinge targets without a hinge, non-positive increments.
+void validate(const Problem& problem);
+
+}  // namespace prestretch::fe

@@ -1,0 +1,93 @@
+#pragma once
+// Quasi-static load-stepping solver: each step ramps its targets linearly in adaptive increments;
+// each increment is solved by SUNDIALS KINSOL (Newton with line search, Jacobian every iteration)
+// with a CHOLMOD supernodal Cholesky linear solver (LDLᵀ / LU fallback when the tangent is not
+// positive definite).
+#include <Eigen/Dense>
+#include <functional>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "fe_backend/fe/problem.hpp"
+
+namespace prestretch::fe {
+
+// The configuration reached so far: continuing solve() from a State continues the load history.
+struct State {
+  Eigen::Matrix3Xd displacement;   // per node, mm (empty: start from the reference configuration)
+  double hinge_angle = 0.0;        // θ, rad
+  double hinge_moment = 0.0;       // moment applied (moment mode) or reaction (angle mode), N·mm
+  LoadValues loads;                // values at the end of the last converged increment
+  bool initialized = false;
+};
+
+enum class LinearSolverKind { cholmod, eigen_ldlt };
+
+struct SolverOptions {
+  // Newton (KINSOL) stopping tests, per increment. Converged when
+  // ||R||_inf <= max(residual_tolerance * R_ref, absolute_residual_tolerance), with R_ref the
+  // largest of ||R||_inf at the start of the increment and ||f_ext||_inf (N).
+  double residual_tolerance = 1e-8;
+  double absolute_residual_tolerance = 1e-10;   // N
+  double step_tolerance = 1e-12;                // scaled Newton step (relative to model size)
+  int max_newton_iterations = 25;
+  // Adaptive increments, as fractions of a step.
+  double min_increment = 1e-4;
+  double max_increment = 1.0;
+  double growth_factor = 1.5;       // after an increment converging in <= fast_iterations
+  int fast_iterations = 4;
+  double cutback_factor = 0.5;      // after a failed increment
+  LinearSolverKind linear_solver = LinearSolverKind::cholmod;
+  bool verbose = false;             // one line per increment on stderr
+  // Called after every converged increment and after every converged step (for output).
+  std::function<void(const State&, int step, int increment)> after_increment;
+  std::function<void(const State&, int step)> after_step;
+};
+
+struct IncrementRecord {
+  double load_fraction = 0.0;          // end of the increment, in (0, 1]
+  bool converged = false;
+  int newton_iterations = 0;
+  std::vector<double> residual_norms;  // ||R||_inf (N) at the start of each Newton iteration + final
+  std::string message;                 // why it failed
+};
+
+struct StepSummary {
+  std::string name;
+  bool converged = false;
+  int increments = 0;                  // converged increments
+  int failed_increments = 0;           // cut back
+  int newton_iterations = 0;
+  int factorizations = 0;
+  int fallback_factorizations = 0;     // tangent not positive definite
+  double wall_seconds = 0.0;
+  double assembly_seconds = 0.0, factorization_seconds = 0.0, solve_seconds = 0.0;
+  double max_displacement = 0.0;       // mm, over all nodes at the end of the step
+  std::map<std::string, Eigen::Vector3d> reaction_force;   // N, per Dirichlet node set
+  double hinge_angle = 0.0;            // rad
+  double hinge_moment = 0.0;           // N·mm (applied or reaction)
+  std::vector<IncrementRecord> history;
+  std::string message;                 // failure report (step, increment, residuals)
+  nlohmann::json to_json() const;
+};
+
+struct SolveSummary {
+  bool converged = false;
+  std::vector<StepSummary> steps;
+  int num_nodes = 0, num_tets = 0, num_equations = 0;
+  long matrix_nonzeros = 0;            // stored (upper triangle)
+  double wall_seconds = 0.0;
+  std::string message;
+  std::string report() const;          // human-readable table
+  nlohmann::json to_json() const;
+};
+
+// Solves the load steps of `problem` in order, starting from *state (reference configuration when
+// state is null or not initialized) and leaving the last converged configuration in *state.
+// Never throws for non-convergence (reported in the summary); throws std::invalid_argument for an
+// invalid problem.
+SolveSummary solve(const Problem& problem, const SolverOptions& options, State* state = nullptr);
+
+}  // namespace prestretch::fe
