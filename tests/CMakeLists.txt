@@ -30,6 +30,6 @@ prestretch_test(test_doe_sobol SOURCES test_doe_sobol.cpp LIBS prestretch::doe)
 # --- sensitivity, optimizer, backends ---
 
 # --- fe core ---
-prestretch_test(test_fe_material SOURCES test_fe_material.cpp ${PROJECT_SOURCE_DIR}/fe_backend/fe/material.cpp LIBS Eigen3::Eigen)
+prestretch_test(test_fe_material SOURCES test_fe_material.cpp LIBS prestretch::fe)
 
 # --- study ---
