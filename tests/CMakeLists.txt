@@ -28,6 +28,7 @@ prestretch_test(test_doe_sobol SOURCES test_doe_sobol.cpp LIBS prestretch::doe)
 # --- surrogate ---
 
 # --- sensitivity, optimizer, backends ---
+prestretch_test(test_backends SOURCES test_backends.cpp LIBS prestretch::fe_backend)
 
 # --- fe core ---
 prestretch_test(test_fe_material SOURCES test_fe_material.cpp LIBS prestretch::fe)

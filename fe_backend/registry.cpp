@@ -1,0 +1,42 @@
+// make_backend(spec): the one place that maps a backend spec string to an implementation.
+#include <stdexcept>
+#include <string>
+
+#include "fe_backend/analytic.hpp"
+#include "fe_backend/backend.hpp"
+#include "fe_backend/batch_command.hpp"
+#ifdef PRESTRETCH_HAVE_SURROGATE
+#include "fe_backend/surrogate_backend.hpp"
+#endif
+
+namespace prestretch::fe_backend {
+
+namespace {
+constexpr const char* kValidSchemes =
+    "valid backends: analytic:ishigami, analytic:sobol-g:a=A1,A2,..., analytic:friedman, "
+    "model:FILE.json, batch:'PROGRAM ARGS {in} {out}', batch:sh:'SCRIPT {in} {out}'";
+}
+
+std::unique_ptr<Backend> make_backend(std::string_view spec) {
+  const std::string s(spec);
+  try {
+    if (spec.starts_with("analytic:")) return std::make_unique<AnalyticBackend>(parse_analytic_spec(spec.substr(9)));
+    if (spec.starts_with("model:")) {
+      const std::string file(spec.substr(6));
+      if (file.empty()) throw std::invalid_argument("model: needs a model file (model:FILE.json)");
+#ifdef PRESTRETCH_HAVE_SURROGATE
+      return std::make_unique<SurrogateBackend>(file);
+#else
+      throw std::invalid_argument("model: backends need the surrogate library, which is not built");
+#endif
+    }
+    if (spec.starts_with("batch:")) return std::make_unique<BatchCommandBackend>(parse_batch_spec(spec.substr(6)));
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument("backend '" + s + "': " + e.what());
+  } catch (const std::runtime_error& e) {
+    throw std::invalid_argument("backend '" + s + "': " + e.what());
+  }
+  throw std::invalid_argument("unknown backend '" + s + "'; " + kValidSchemes);
+}
+
+}  // namespace prestretch::fe_backend
