@@ -1,1 +1,6 @@
 # Hardy-multiquadric RBF metamodel.
+prestretch_library(surrogate
+  SOURCES rbf.cpp
+  HEADERS rbf.hpp
+  PUBLIC_LIBS prestretch::doe Eigen3::Eigen nlohmann_json::nlohmann_json
+  PRIVATE_LIBS NLopt::nlopt)
