@@ -1,1 +1,3 @@
 # Benchmarks: programs that print numbers. Not run by ctest.
+add_executable(bench_sobol bench_sobol.cpp)
+target_link_libraries(bench_sobol PRIVATE prestretch::sensitivity prestretch::fe_backend)
