@@ -1,0 +1,517 @@
+#include "fe_backend/fe/assembly.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace prestretch::fe {
+
+namespace {
+
+Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d m;
+  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return m;
+}
+
+// Gradient of the current tet volume v = (x1−x0)·((x2−x0)×(x3−x0))/6 with respect to the four
+// node positions.
+void volume_gradient(const Eigen::Vector3d x[4], Eigen::Vector3d g[4]) {
+  const Eigen::Vector3d a = x[1] - x[0], b = x[2] - x[0], c = x[3] - x[0];
+  g[1] = b.cross(c) / 6.0;
+  g[2] = c.cross(a) / 6.0;
+  g[3] = a.cross(b) / 6.0;
+  g[0] = -(g[1] + g[2] + g[3]);
+}
+
+// Hessian of v (12 x 12, node-major). With T = a·(b×c) = ε_ijk a_i b_j c_k the edge blocks are
+// ∂²T/∂a∂b = −[c]×, ∂²T/∂b∂c = −[a]×, ∂²T/∂a∂c = [b]× (and transposes); node 0 enters through
+// a = x1 − x0, b = x2 − x0, c = x3 − x0.
+void volume_hessian(const Eigen::Vector3d x[4], double scale, Eigen::Matrix<double, 12, 12>& H) {
+  const Eigen::Vector3d a = x[1] - x[0], b = x[2] - x[0], c = x[3] - x[0];
+  Eigen::Matrix3d E[3][3];
+  E[0][0] = E[1][1] = E[2][2] = Eigen::Matrix3d::Zero();
+  E[0][1] = -skew(c) * (scale / 6.0);
+  E[1][2] = -skew(a) * (scale / 6.0);
+  E[0][2] = skew(b) * (scale / 6.0);
+  E[1][0] = E[0][1].transpose();
+  E[2][1] = E[1][2].transpose();
+  E[2][0] = E[0][2].transpose();
+  Eigen::Matrix3d row_sum[3], total = Eigen::Matrix3d::Zero();
+  Eigen::Matrix3d col_sum[3];
+  for (int i = 0; i < 3; ++i) {
+    row_sum[i] = E[i][0] + E[i][1] + E[i][2];
+    col_sum[i] = E[0][i] + E[1][i] + E[2][i];
+    total += row_sum[i];
+  }
+  H.block<3, 3>(0, 0) += total;
+  for (int i = 0; i < 3; ++i) {
+    H.block<3, 3>(0, 3 * (i + 1)) -= col_sum[i];
+    H.block<3, 3>(3 * (i + 1), 0) -= row_sum[i];
+    for (int j = 0; j < 3; ++j) H.block<3, 3>(3 * (i + 1), 3 * (j + 1)) += E[i][j];
+  }
+}
+
+}  // namespace
+
+Eigen::Matrix3d rotation(const Eigen::Vector3d& n, double theta) {
+  const Eigen::Matrix3d K = skew(n);
+  return Eigen::Matrix3d::Identity() + std::sin(theta) * K + (1.0 - std::cos(theta)) * K * K;
+}
+
+int UpperMatrix::find(int i, int j) const {
+  const auto begin = row_idx.begin() + col_ptr[j], end = row_idx.begin() + col_ptr[j + 1];
+  const auto it = std::lower_bound(begin, end, i);
+  if (it == end || *it != i) return -1;
+  return static_cast<int>(it - row_idx.begin());
+}
+
+Eigen::MatrixXd UpperMatrix::dense() const {
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n, n);
+  for (int j = 0; j < n; ++j)
+    for (int p = col_ptr[j]; p < col_ptr[j + 1]; ++p) {
+      A(row_idx[p], j) = values[p];
+      A(j, row_idx[p]) = values[p];
+    }
+  return A;
+}
+
+void UpperMatrix::multiply(const double* x, double* y) const {
+  std::fill(y, y + n, 0.0);
+  for (int j = 0; j < n; ++j)
+    for (int p = col_ptr[j]; p < col_ptr[j + 1]; ++p) {
+      const int i = row_idx[p];
+      y[i] += values[p] * x[j];
+      if (i != j) y[j] += values[p] * x[i];
+    }
+}
+
+Assembler::Assembler(const Problem& problem) : problem_(problem) {
+  validate(problem);
+  const Mesh& mesh = problem.mesh;
+  const int nn = mesh.num_nodes(), ne = mesh.num_tets();
+
+  // Region setups per tet, fibres, reference geometry.
+  std::vector<int> setup_of_region(mesh.region_names.size(), -1);
+  for (std::size_t s = 0; s < problem.regions.size(); ++s)
+    setup_of_region[mesh.region(problem.regions[s].name)] = static_cast<int>(s);
+  tet_setup_.resize(ne);
+  fibre_.resize(ne);
+  dN_.resize(ne);
+  volume_.resize(ne);
+  node_volume_.assign(nn, 0.0);
+  node_k_.assign(nn, 0.0);
+  for (int e = 0; e < ne; ++e) {
+    tet_setup_[e] = setup_of_region[mesh.tet_region[e]];
+    const Eigen::Vector3d f =
+        problem.tet_fibre.empty() ? problem.regions[tet_setup_[e]].fibre : problem.tet_fibre[e];
+    fibre_[e] = f.normalized();
+    const auto& t = mesh.tets[e];
+    Eigen::Matrix3d Dm;
+    for (int k = 0; k < 3; ++k) Dm.col(k) = mesh.nodes.col(t[k + 1]) - mesh.nodes.col(t[0]);
+    const Eigen::Matrix3d Dinv = Dm.inverse();
+    // F = Σ x_i ⊗ ∇N_i with ∇N_i (i = 1..3) the rows of Dm⁻¹, ∇N_0 = −Σ.
+    for (int k = 0; k < 3; ++k) dN_[e].row(k + 1) = Dinv.row(k);
+    dN_[e].row(0) = -(Dinv.row(0) + Dinv.row(1) + Dinv.row(2));
+    volume_[e] = Dm.determinant() / 6.0;
+    const double k = problem.regions[tet_setup_[e]].material.k;
+    for (int a : t) {
+      node_volume_[a] += volume_[e] / 4.0;
+      node_k_[a] += k * volume_[e] / 4.0;
+    }
+  }
+  for (int a = 0; a < nn; ++a) {
+    if (node_volume_[a] > 0.0) node_k_[a] /= node_volume_[a];
+  }
+
+  // Tets around each node.
+  node_tet_ptr_.assign(nn + 1, 0);
+  for (const auto& t : mesh.tets)
+    for (int a : t) ++node_tet_ptr_[a + 1];
+  for (int a = 0; a < nn; ++a) node_tet_ptr_[a + 1] += node_tet_ptr_[a];
+  node_tets_.resize(node_tet_ptr_[nn]);
+  {
+    std::vector<int> fill(node_tet_ptr_.begin(), node_tet_ptr_.end() - 1);
+    for (int e = 0; e < ne; ++e)
+      for (int a : mesh.tets[e]) node_tets_[fill[a]++] = e;
+  }
+
+  // Equation numbering: node-major, free components only, θ last.
+  equation_.assign(3 * nn, 0);
+  carried_.assign(nn, 0);
+  for (const DirichletCondition& d : problem.dirichlet)
+    for (int a : mesh.node_set(d.node_set))
+      for (int c = 0; c < 3; ++c)
+        if (d.fixed[c]) equation_[3 * a + c] = -1;
+  if (problem.hinge) {
+    axis_n_ = problem.hinge->axis_direction.normalized();
+    axis_c_ = problem.hinge->axis_point;
+    for (int a : mesh.node_set(problem.hinge->node_set)) {
+      carried_[a] = 1;
+      for (int c = 0; c < 3; ++c) equation_[3 * a + c] = -2;
+    }
+  }
+  num_equations_ = 0;
+  for (int& q : equation_)
+    if (q == 0) q = num_equations_++;
+  if (problem.hinge) theta_equation_ = num_equations_++;
+
+  // Node-level 2-ring adjacency (the stencil of the averaged nodal volume term): b and c couple
+  // when some node a has both in its 1-ring.
+  std::vector<int> ring_ptr(nn + 1, 0), ring;
+  {
+    std::vector<int> mark(nn, -1);
+    for (int a = 0; a < nn; ++a) {
+      for (int p = node_tet_ptr_[a]; p < node_tet_ptr_[a + 1]; ++p)
+        for (int b : mesh.tets[node_tets_[p]])
+          if (mark[b] != a) {
+            mark[b] = a;
+            ring.push_back(b);
+          }
+      std::sort(ring.begin() + ring_ptr[a], ring.end());
+      ring_ptr[a + 1] = static_cast<int>(ring.size());
+    }
+  }
+  // Columns of the equation pattern (upper triangle: row <= column).
+  pattern_.n = num_equations_;
+  pattern_.col_ptr.assign(num_equations_ + 1, 0);
+  std::vector<int> mark(nn, -1), two_ring;
+  std::vector<char> touches_carried(nn, 0);
+  std::vector<std::vector<int>> columns(num_equations_);
+  for (int b = 0; b < nn; ++b) {
+    two_ring.clear();
+    for (int p = ring_ptr[b]; p < ring_ptr[b + 1]; ++p) {
+      const int a = ring[p];
+      for (int q = ring_ptr[a]; q < ring_ptr[a + 1]; ++q)
+        if (mark[ring[q]] != b) {
+          mark[ring[q]] = b;
+          two_ring.push_back(ring[q]);
+        }
+    }
+    std::sort(two_ring.begin(), two_ring.end());
+    bool near_carried = false;
+    for (int c : two_ring) near_carried = near_carried || carried_[c];
+    if (near_carried) touches_carried[b] = 1;
+    for (int cb = 0; cb < 3; ++cb) {
+      const int j = equation_[3 * b + cb];
+      if (j < 0) continue;
+      auto& col = columns[j];
+      for (int c : two_ring)
+        for (int cc = 0; cc < 3; ++cc) {
+          const int i = equation_[3 * c + cc];
+          if (i >= 0 && i <= j) col.push_back(i);
+        }
+    }
+  }
+  if (theta_equation_ >= 0) {
+    auto& col = columns[theta_equation_];
+    for (int b = 0; b < nn; ++b)
+      if (touches_carried[b])
+        for (int cb = 0; cb < 3; ++cb)
+          if (equation_[3 * b + cb] >= 0) col.push_back(equation_[3 * b + cb]);
+    col.push_back(theta_equation_);
+  }
+  for (int j = 0; j < num_equations_; ++j) {
+    auto& col = columns[j];
+    std::sort(col.begin(), col.end());
+    col.erase(std::unique(col.begin(), col.end()), col.end());
+    if (col.empty() || col.back() != j) col.push_back(j);   // keep the diagonal
+    pattern_.col_ptr[j + 1] = pattern_.col_ptr[j] + static_cast<int>(col.size());
+  }
+  pattern_.row_idx.reserve(pattern_.col_ptr[num_equations_]);
+  for (auto& col : columns) {
+    pattern_.row_idx.insert(pattern_.row_idx.end(), col.begin(), col.end());
+    std::vector<int>().swap(col);
+  }
+  pattern_.values.assign(pattern_.row_idx.size(), 0.0);
+}
+
+const MaterialParameters& Assembler::tet_material(int e) const {
+  return problem_.regions[tet_setup_[e]].material;
+}
+
+double Assembler::theta(const Eigen::VectorXd& z) const {
+  return theta_equation_ >= 0 ? z[theta_equation_] : 0.0;
+}
+
+void Assembler::positions(const Eigen::VectorXd& z, const LoadValues& loads,
+                          Eigen::Matrix3Xd& x) const {
+  const Mesh& mesh = problem_.mesh;
+  x = mesh.nodes;
+  for (int a = 0; a < mesh.num_nodes(); ++a)
+    for (int c = 0; c < 3; ++c) {
+      const int q = equation_[3 * a + c];
+      if (q >= 0) x(c, a) += z[q];
+    }
+  for (const DirichletCondition& d : problem_.dirichlet)
+    for (int a : mesh.node_set(d.node_set))
+      for (int c = 0; c < 3; ++c)
+        if (d.fixed[c]) x(c, a) = mesh.nodes(c, a) + loads.displacement_scale * d.displacement[c];
+  if (theta_equation_ >= 0) {
+    const Eigen::Matrix3d R = rotation(axis_n_, theta(z));
+    for (int a = 0; a < mesh.num_nodes(); ++a)
+      if (carried_[a]) x.col(a) = axis_c_ + R * (mesh.nodes.col(a) - axis_c_);
+  }
+}
+
+Eigen::VectorXd Assembler::unknowns(const Eigen::Matrix3Xd& displacement, double theta) const {
+  Eigen::VectorXd z = Eigen::VectorXd::Zero(num_equations_);
+  for (int a = 0; a < problem_.mesh.num_nodes(); ++a)
+    for (int c = 0; c < 3; ++c) {
+      const int q = equation_[3 * a + c];
+      if (q >= 0 && displacement.cols() > a) z[q] = displacement(c, a);
+    }
+  if (theta_equation_ >= 0) z[theta_equation_] = theta;
+  return z;
+}
+
+void Assembler::external_forces(const LoadValues& loads, Eigen::Matrix3Xd& f_ext) const {
+  const Mesh& mesh = problem_.mesh;
+  f_ext.setZero(3, mesh.num_nodes());
+  if (loads.gravity.squaredNorm() > 0.0)
+    for (int e = 0; e < mesh.num_tets(); ++e) {
+      const Eigen::Vector3d f =
+          problem_.regions[tet_setup_[e]].density * volume_[e] / 4.0 * loads.gravity;
+      for (int a : mesh.tets[e]) f_ext.col(a) += f;
+    }
+  if (loads.traction_scale != 0.0)
+    for (const Traction& t : problem_.tractions)
+      for (const auto& tri : mesh.face_sets.at(t.face_set)) {
+        const double area = 0.5 * (mesh.nodes.col(tri[1]) - mesh.nodes.col(tri[0]))
+                                      .cross(mesh.nodes.col(tri[2]) - mesh.nodes.col(tri[0]))
+                                      .norm();
+        const Eigen::Vector3d f = loads.traction_scale * t.traction * area / 3.0;
+        for (int a : tri) f_ext.col(a) += f;
+      }
+}
+
+// Adds the 3x3 block ∂r_a/∂x_b to K, mapping carried nodes through dx/dθ = n × (x − c). Called
+// for every ordered node pair (a, b) of a contribution; only entries with row <= column are kept,
+// so each symmetric pair is stored once.
+void Assembler::add_block(int a, int b, const Eigen::Matrix3d& block, const Eigen::Matrix3Xd& x,
+                          UpperMatrix& K) const {
+  const bool ca = carried_[a], cb = carried_[b];
+  if (!ca && !cb) {
+    for (int s = 0; s < 3; ++s) {
+      const int j = equation_[3 * b + s];
+      if (j < 0) continue;
+      for (int r = 0; r < 3; ++r) {
+        const int i = equation_[3 * a + r];
+        if (i < 0 || i > j) continue;
+        K.values[K.find(i, j)] += block(r, s);
+      }
+    }
+  } else if (!ca && cb) {
+    const Eigen::Vector3d tb = axis_n_.cross(x.col(b) - axis_c_);
+    const Eigen::Vector3d v = block * tb;
+    for (int r = 0; r < 3; ++r) {
+      const int i = equation_[3 * a + r];
+      if (i < 0) continue;
+      K.values[K.find(i, theta_equation_)] += v[r];
+    }
+  } else if (ca && cb) {
+    const Eigen::Vector3d ta = axis_n_.cross(x.col(a) - axis_c_);
+    const Eigen::Vector3d tb = axis_n_.cross(x.col(b) - axis_c_);
+    K.values[K.find(theta_equation_, theta_equation_)] += ta.dot(block * tb);
+  }
+  // (carried a, free b) is the transpose of (free b, carried a), stored by that call.
+}
+
+bool Assembler::element_loop(const Eigen::Matrix3Xd& x, const LoadValues& loads,
+                             Eigen::Matrix3Xd& f_int, UpperMatrix* K, const Eigen::Vector3d&,
+                             const Eigen::Vector3d&, int* bad_element, int* bad_node) const {
+  const Mesh& mesh = problem_.mesh;
+  const int nn = mesh.num_nodes(), ne = mesh.num_tets();
+  f_int.setZero(3, nn);
+  *bad_element = -1;
+  *bad_node = -1;
+
+  // Pass 1: current tet volumes and their gradients, nodal volumes v_a.
+  std::vector<double> node_v(nn, 0.0);
+  std::vector<std::array<Eigen::Vector3d, 4>> grad(ne);
+  for (int e = 0; e < ne; ++e) {
+    const auto& t = mesh.tets[e];
+    Eigen::Vector3d xe[4];
+    for (int i = 0; i < 4; ++i) xe[i] = x.col(t[i]);
+    volume_gradient(xe, grad[e].data());
+    const double v = (xe[1] - xe[0]).dot(grad[e][1]);   // = (a · (b×c)) / 6
+    if (!(v > 0.0) && *bad_element < 0) *bad_element = e;
+    for (int a : t) node_v[a] += v / 4.0;
+  }
+  if (*bad_element >= 0) return false;
+  // Nodal pressures p_a = U'(J_a), J_a = v_a / V_a.
+  std::vector<double> p(nn, 0.0), dp(nn, 0.0);
+  for (int a = 0; a < nn; ++a) {
+    if (node_volume_[a] <= 0.0) continue;   // node in no tet
+    const double J = node_v[a] / node_volume_[a];
+    if (!(J > 0.0)) {
+      *bad_node = a;
+      return false;
+    }
+    const Volumetric u = volumetric(node_k_[a], J);
+    p[a] = u.pressure;
+    dp[a] = u.dpressure_dJ;
+  }
+
+  // Pass 2: deviatoric + fibre terms per element, and the volumetric force p̄_e ∇v_e with
+  // p̄_e = Σ_{a∈e} p_a / 4 (the derivative of Σ_a V_a U(v_a/V_a)).
+  Eigen::Matrix<double, 12, 12> Ke;
+  for (int e = 0; e < ne; ++e) {
+    const auto& t = mesh.tets[e];
+    const auto& dN = dN_[e];
+    Eigen::Matrix3d F = Eigen::Matrix3d::Zero();
+    for (int i = 0; i < 4; ++i) F += x.col(t[i]) * dN.row(i);
+    const Eigen::Matrix3d C = F.transpose() * F;
+    const int s = tet_setup_[e];
+    const RegionSetup& region = problem_.regions[s];
+    const int region_index = mesh.tet_region[e];
+    const FibreLoad load = region_index < static_cast<int>(loads.fibre.size())
+                               ? loads.fibre[region_index]
+                               : FibreLoad{};
+    const StressTangent st = deviatoric_stress_tangent(region.material, C, fibre_[e], load);
+    const double V = volume_[e];
+    const double pbar = 0.25 * (p[t[0]] + p[t[1]] + p[t[2]] + p[t[3]]);
+    for (int i = 0; i < 4; ++i)
+      f_int.col(t[i]) += V * F * (st.S * dN.row(i).transpose()) + pbar * grad[e][i];
+    if (!K) continue;
+
+    // Material + geometric stiffness: K_ij = V [(∇N_i·S∇N_j) I + B_iᵀ ℂ B_j], B the Green-strain
+    // operator in Voigt order (11, 22, 33, 12, 23, 13) with engineering shears.
+    Eigen::Matrix<double, 6, 12> B;
+    for (int i = 0; i < 4; ++i) {
+      const double d1 = dN(i, 0), d2 = dN(i, 1), d3 = dN(i, 2);
+      for (int k = 0; k < 3; ++k) {
+        B(0, 3 * i + k) = d1 * F(k, 0);
+        B(1, 3 * i + k) = d2 * F(k, 1);
+        B(2, 3 * i + k) = d3 * F(k, 2);
+        B(3, 3 * i + k) = d2 * F(k, 0) + d1 * F(k, 1);
+        B(4, 3 * i + k) = d3 * F(k, 1) + d2 * F(k, 2);
+        B(5, 3 * i + k) = d3 * F(k, 0) + d1 * F(k, 2);
+      }
+    }
+    Ke.noalias() = V * (B.transpose() * st.tangent * B);
+    const Eigen::Matrix<double, 4, 4> G = V * dN * st.S * dN.transpose();
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j) Ke.block<3, 3>(3 * i, 3 * j).diagonal().array() += G(i, j);
+    // Volumetric: p̄_e times the Hessian of v_e (the rank-one nodal part is added below).
+    Eigen::Vector3d xe[4];
+    for (int i = 0; i < 4; ++i) xe[i] = x.col(t[i]);
+    volume_hessian(xe, pbar, Ke);
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j) add_block(t[i], t[j], Ke.block<3, 3>(3 * i, 3 * j), x, *K);
+  }
+  if (!K) return true;
+
+  // Pass 3: Σ_a (U''(J_a)/V_a) g_a g_aᵀ with g_a = ∂v_a/∂x = Σ_{e∋a} ∇v_e / 4 over the 1-ring.
+  std::vector<int> local(nn, -1), ring;
+  std::vector<Eigen::Vector3d> g;
+  for (int a = 0; a < nn; ++a) {
+    if (node_volume_[a] <= 0.0) continue;
+    ring.clear();
+    g.clear();
+    for (int q = node_tet_ptr_[a]; q < node_tet_ptr_[a + 1]; ++q) {
+      const int e = node_tets_[q];
+      for (int i = 0; i < 4; ++i) {
+        const int b = mesh.tets[e][i];
+        if (local[b] < 0) {
+          local[b] = static_cast<int>(ring.size());
+          ring.push_back(b);
+          g.push_back(Eigen::Vector3d::Zero());
+        }
+        g[local[b]] += 0.25 * grad[e][i];
+      }
+    }
+    const double w = dp[a] / node_volume_[a];
+    for (std::size_t i = 0; i < ring.size(); ++i)
+      for (std::size_t j = 0; j < ring.size(); ++j)
+        add_block(ring[i], ring[j], w * g[i] * g[j].transpose(), x, *K);
+    for (int b : ring) local[b] = -1;
+  }
+  return true;
+}
+
+bool Assembler::residual(const Eigen::VectorXd& z, const LoadValues& loads, Eigen::VectorXd& R,
+                         ResidualDetails* details) const {
+  const Mesh& mesh = problem_.mesh;
+  Eigen::Matrix3Xd x, f_int, f_ext;
+  positions(z, loads, x);
+  int bad_e, bad_n;
+  R.setZero(num_equations_);
+  const bool ok = element_loop(x, loads, f_int, nullptr, axis_n_, axis_c_, &bad_e, &bad_n);
+  if (details) {
+    details->min_J_element = bad_e;
+    details->min_J_node = bad_n;
+  }
+  if (!ok) return false;
+  external_forces(loads, f_ext);
+  const Eigen::Matrix3Xd r = f_int - f_ext;
+  for (int a = 0; a < mesh.num_nodes(); ++a)
+    for (int c = 0; c < 3; ++c) {
+      const int q = equation_[3 * a + c];
+      if (q >= 0) R[q] = r(c, a);
+    }
+  double reaction = 0.0;
+  if (theta_equation_ >= 0) {
+    const RigidHinge& h = *problem_.hinge;
+    for (int a = 0; a < mesh.num_nodes(); ++a)
+      if (carried_[a]) reaction += axis_n_.cross(x.col(a) - axis_c_).dot(r.col(a));
+    if (h.mass > 0.0) {
+      const Eigen::Vector3d xg =
+          axis_c_ + rotation(axis_n_, theta(z)) * (h.centre_of_mass - axis_c_);
+      reaction -= axis_n_.cross(xg - axis_c_).dot(h.mass * loads.gravity);
+    }
+    R[theta_equation_] = loads.hinge_mode == HingeMode::moment ? reaction - loads.hinge_moment : 0.0;
+  }
+  if (details) {
+    details->nodal_residual = r;
+    details->hinge_reaction = reaction;
+    double fmax = f_ext.size() ? f_ext.cwiseAbs().maxCoeff() : 0.0;
+    if (theta_equation_ >= 0 && loads.hinge_mode == HingeMode::moment)
+      fmax = std::max(fmax, std::abs(loads.hinge_moment));
+    details->external_force_norm = fmax;
+  }
+  return true;
+}
+
+bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, UpperMatrix& K) const {
+  const Mesh& mesh = problem_.mesh;
+  Eigen::Matrix3Xd x, f_int, f_ext;
+  positions(z, loads, x);
+  std::fill(K.values.begin(), K.values.end(), 0.0);
+  int bad_e, bad_n;
+  if (!element_loop(x, loads, f_int, &K, axis_n_, axis_c_, &bad_e, &bad_n)) return false;
+  if (theta_equation_ >= 0) {
+    const int tt = K.find(theta_equation_, theta_equation_);
+    if (loads.hinge_mode == HingeMode::angle) {
+      // θ prescribed: its equation is θ − θ* = 0 (already satisfied), decoupled. The diagonal is
+      // scaled like the other diagonals so the factorization stays well conditioned.
+      double diag = 0.0;
+      int count = 0;
+      for (int j = 0; j < K.n; ++j)
+        if (j != theta_equation_) {
+          diag += std::abs(K.values[K.col_ptr[j + 1] - 1]);
+          ++count;
+        }
+      for (int p = K.col_ptr[theta_equation_]; p < K.col_ptr[theta_equation_ + 1]; ++p)
+        K.values[p] = 0.0;
+      K.values[tt] = count ? diag / count : 1.0;
+    } else {
+      // Second derivative of the carried positions: d²x/dθ² = n × (n × (x − c)).
+      external_forces(loads, f_ext);
+      const Eigen::Matrix3Xd r = f_int - f_ext;
+      double extra = 0.0;
+      for (int a = 0; a < mesh.num_nodes(); ++a)
+        if (carried_[a]) extra += axis_n_.cross(axis_n_.cross(x.col(a) - axis_c_)).dot(r.col(a));
+      const RigidHinge& h = *problem_.hinge;
+      if (h.mass > 0.0) {
+        const Eigen::Vector3d xg =
+            axis_c_ + rotation(axis_n_, theta(z)) * (h.centre_of_mass - axis_c_);
+        extra -= axis_n_.cross(axis_n_.cross(xg - axis_c_)).dot(h.mass * loads.gravity);
+      }
+      K.values[tt] += extra;
+    }
+  }
+  return true;
+}
+
+}  // namespace prestretch::fe

@@ -1,0 +1,101 @@
+#pragma once
+// Residual and tangent of the Tet4 model with averaged nodal volumes (Bonet & Burton 1998,
+// LS-DYNA ELFORM 13): the isochoric and fibre terms per element from F, the volumetric energy
+// Σ_a V_a U(v_a / V_a) on nodal volumes v_a = Σ_{e∋a} v_e / 4. The total potential
+//   Π(x) = Σ_e V_e W_dev(F_e) + Σ_a V_a U_a(v_a/V_a) − f_ext · x − M θ − m g · x_G(θ)
+// has gradient R (the residual, f_int − f_ext) and Hessian K (the tangent, symmetric, stencil of
+// the 2-ring of a node through the volumetric term).
+//
+// Unknowns: the free displacement components (Dirichlet components are eliminated) and, with a
+// rigid hinge, θ as the last unknown. Carried nodes follow x = c + R(θ)(X − c), so their force
+// enters the θ equation through dx/dθ = n × (x − c) and the tangent through the chain rule,
+// including d²x/dθ² = n × (n × (x − c)).
+#include <Eigen/Dense>
+#include <string>
+#include <vector>
+
+#include "fe_backend/fe/problem.hpp"
+
+namespace prestretch::fe {
+
+// Upper triangle of a symmetric sparse matrix in compressed columns (rows sorted, i <= j), the
+// layout CHOLMOD takes with stype = 1. The pattern is built once; values are refilled.
+struct UpperMatrix {
+  int n = 0;
+  std::vector<int> col_ptr, row_idx;
+  std::vector<double> values;
+  long nonzeros() const { return static_cast<long>(row_idx.size()); }
+  int find(int i, int j) const;               // index of (i, j), i <= j; -1 if not in pattern
+  Eigen::MatrixXd dense() const;              // full symmetric matrix, for tests
+  void multiply(const double* x, double* y) const;   // y = A x (both triangles)
+};
+
+// Extra results of a residual evaluation.
+struct ResidualDetails {
+  Eigen::Matrix3Xd nodal_residual;   // f_int − f_ext per node (N): the reaction at fixed nodes
+  double hinge_reaction = 0.0;       // moment the hinge must supply (N·mm): Σ t_a·r_a − t_G·m g
+  double external_force_norm = 0.0;  // ||f_ext||_inf over all dofs (N)
+  int min_J_element = -1;            // first element with det F <= 0 (failure), else -1
+  int min_J_node = -1;               // first node with v_a <= 0, else -1
+};
+
+class Assembler {
+ public:
+  explicit Assembler(const Problem& problem);   // validates the problem, builds the pattern
+
+  int num_equations() const { return num_equations_; }
+  int theta_equation() const { return theta_equation_; }   // -1 without a hinge
+  const UpperMatrix& pattern() const { return pattern_; }
+  const Problem& problem() const { return problem_; }
+  // Equation of dof 3 node + c: >= 0 free, -1 prescribed, -2 carried by the hinge.
+  int equation(int node, int component) const { return equation_[3 * node + component]; }
+
+  // Current positions of all nodes from the unknowns and the prescribed values of `loads`.
+  void positions(const Eigen::VectorXd& z, const LoadValues& loads, Eigen::Matrix3Xd& x) const;
+  // Unknowns from a displacement field and θ (the free components are copied).
+  Eigen::VectorXd unknowns(const Eigen::Matrix3Xd& displacement, double theta) const;
+  double theta(const Eigen::VectorXd& z) const;
+
+  // R(z). In angle mode the θ equation is satisfied by construction (θ = z[θ] is set by the
+  // caller) and its residual is 0. Returns false when an element or nodal volume is inverted.
+  bool residual(const Eigen::VectorXd& z, const LoadValues& loads, Eigen::VectorXd& R,
+                ResidualDetails* details = nullptr) const;
+  // K(z) = ∂R/∂z into `K` (which must be a copy of pattern()). Returns false when inverted.
+  bool tangent(const Eigen::VectorXd& z, const LoadValues& loads, UpperMatrix& K) const;
+
+  // Fibre stretch etc. are evaluated by the output code with these per-tet data.
+  const Eigen::Vector3d& tet_fibre(int e) const { return fibre_[e]; }
+  const MaterialParameters& tet_material(int e) const;
+  int tet_region_setup(int e) const { return tet_setup_[e]; }
+  const Eigen::Matrix<double, 4, 3>& shape_gradients(int e) const { return dN_[e]; }
+  double reference_volume(int e) const { return volume_[e]; }
+
+ private:
+  struct Kinematics;
+  bool element_loop(const Eigen::Matrix3Xd& x, const LoadValues& loads, Eigen::Matrix3Xd& f_int,
+                    UpperMatrix* K, const Eigen::Vector3d& n, const Eigen::Vector3d& c,
+                    int* bad_element, int* bad_node) const;
+  void external_forces(const LoadValues& loads, Eigen::Matrix3Xd& f_ext) const;
+  void add_block(int a, int b, const Eigen::Matrix3d& block, const Eigen::Matrix3Xd& x,
+                 UpperMatrix& K) const;
+
+  const Problem& problem_;
+  std::vector<int> equation_;          // per dof
+  int num_equations_ = 0;
+  int theta_equation_ = -1;
+  std::vector<char> carried_;          // per node
+  std::vector<int> tet_setup_;         // index into problem.regions
+  std::vector<Eigen::Vector3d> fibre_; // per tet, unit
+  std::vector<Eigen::Matrix<double, 4, 3>> dN_;   // reference shape gradients per tet
+  std::vector<double> volume_;         // reference tet volumes
+  std::vector<double> node_volume_;    // V_a
+  std::vector<double> node_k_;         // volume-weighted bulk modulus per node
+  std::vector<int> node_tet_ptr_, node_tets_;   // tets around each node
+  Eigen::Vector3d axis_n_ = Eigen::Vector3d::UnitZ(), axis_c_ = Eigen::Vector3d::Zero();
+  UpperMatrix pattern_;
+};
+
+// Rodrigues rotation R(θ) about the unit axis n.
+Eigen::Matrix3d rotation(const Eigen::Vector3d& n, double theta);
+
+}  // namespace prestretch::fe

@@ -1,0 +1,462 @@
+#include "fe_backend/fe/solver.hpp"
+
+#include <kinsol/kinsol.h>
+#include <kinsol/kinsol_ls.h>
+#include <nvector/nvector_serial.h>
+#include <sundials/sundials_context.h>
+#include <sundials/sundials_linearsolver.h>
+#include <sundials/sundials_matrix.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+#include <stdexcept>
+
+#include "fe_backend/fe/assembly.hpp"
+#include "fe_backend/fe/cholmod_solver.hpp"
+
+namespace prestretch::fe {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// Everything the KINSOL callbacks need for one increment.
+struct NewtonContext {
+  const Assembler* assembler = nullptr;
+  LoadValues loads;
+  UpperMatrix K;
+  CholmodSolver* linear = nullptr;
+  double assembly_seconds = 0.0, factorization_seconds = 0.0, solve_seconds = 0.0;
+  int factorizations = 0, fallbacks = 0;
+  std::vector<double> residual_norms;   // ||R||_inf at the start of each Newton iteration
+  std::string error;                    // last problem reported by a callback or by KINSOL
+};
+
+double inf_norm(const double* v, long n) {
+  double m = 0.0;
+  for (long i = 0; i < n; ++i) m = std::max(m, std::abs(v[i]));
+  return m;
+}
+
+int system_function(N_Vector u, N_Vector f, void* user_data) {
+  auto* ctx = static_cast<NewtonContext*>(user_data);
+  const long n = N_VGetLength_Serial(u);
+  const Eigen::Map<const Eigen::VectorXd> z(N_VGetArrayPointer_Serial(u), n);
+  Eigen::VectorXd R;
+  ResidualDetails details;
+  const auto t0 = Clock::now();
+  const bool ok = ctx->assembler->residual(z, ctx->loads, R, &details);
+  ctx->assembly_seconds += seconds_since(t0);
+  if (!ok || !R.allFinite()) {
+    ctx->error = details.min_J_element >= 0
+                     ? "element " + std::to_string(details.min_J_element) + " inverted"
+                 : details.min_J_node >= 0
+                     ? "nodal volume of node " + std::to_string(details.min_J_node) + " inverted"
+                     : "residual is not finite";
+    return 1;   // recoverable: KINSOL backtracks or gives up; the increment is then cut back
+  }
+  Eigen::Map<Eigen::VectorXd>(N_VGetArrayPointer_Serial(f), n) = R;
+  return 0;
+}
+
+int jacobian_function(N_Vector u, N_Vector fu, SUNMatrix, void* user_data, N_Vector, N_Vector) {
+  auto* ctx = static_cast<NewtonContext*>(user_data);
+  const long n = N_VGetLength_Serial(u);
+  ctx->residual_norms.push_back(inf_norm(N_VGetArrayPointer_Serial(fu), n));
+  const Eigen::Map<const Eigen::VectorXd> z(N_VGetArrayPointer_Serial(u), n);
+  const auto t0 = Clock::now();
+  const bool ok = ctx->assembler->tangent(z, ctx->loads, ctx->K);
+  ctx->assembly_seconds += seconds_since(t0);
+  if (!ok) {
+    ctx->error = "inverted element while assembling the tangent";
+    return 1;
+  }
+  return 0;
+}
+
+// A SUNMatrix that only stands for the tangent held in the context: KINSOL hands it to the
+// Jacobian function (which fills ctx->K) and to the linear solver (which factorizes ctx->K).
+SUNMatrix_ID matrix_id(SUNMatrix) { return SUNMATRIX_CUSTOM; }
+int matrix_zero(SUNMatrix) { return 0; }   // the assembly zeroes the values itself
+void matrix_destroy(SUNMatrix A) { SUNMatFreeEmpty(A); }
+int matrix_matvec(SUNMatrix A, N_Vector x, N_Vector y) {
+  auto* ctx = static_cast<NewtonContext*>(A->content);
+  ctx->K.multiply(N_VGetArrayPointer_Serial(x), N_VGetArrayPointer_Serial(y));
+  return 0;
+}
+
+SUNLinearSolver_Type ls_type(SUNLinearSolver) { return SUNLINEARSOLVER_DIRECT; }
+SUNLinearSolver_ID ls_id(SUNLinearSolver) { return SUNLINEARSOLVER_CUSTOM; }
+int ls_setup(SUNLinearSolver S, SUNMatrix) {
+  auto* ctx = static_cast<NewtonContext*>(S->content);
+  const auto t0 = Clock::now();
+  const bool ok = ctx->linear->factorize(ctx->K);
+  ctx->factorization_seconds += seconds_since(t0);
+  ++ctx->factorizations;
+  if (ctx->linear->last_was_fallback()) ++ctx->fallbacks;
+  if (!ok) {
+    ctx->error = ctx->linear->message();
+    return SUNLS_PACKAGE_FAIL_REC;
+  }
+  return SUNLS_SUCCESS;
+}
+int ls_solve(SUNLinearSolver S, SUNMatrix, N_Vector x, N_Vector b, realtype) {
+  auto* ctx = static_cast<NewtonContext*>(S->content);
+  const auto t0 = Clock::now();
+  const bool ok = ctx->linear->solve(N_VGetArrayPointer_Serial(b), N_VGetArrayPointer_Serial(x));
+  ctx->solve_seconds += seconds_since(t0);
+  return ok ? SUNLS_SUCCESS : SUNLS_PACKAGE_FAIL_REC;
+}
+int ls_free(SUNLinearSolver S) {
+  SUNLinSolFreeEmpty(S);
+  return 0;
+}
+
+void error_handler(int, const char*, const char*, char* msg, void* user_data) {
+  static_cast<NewtonContext*>(user_data)->error = msg;
+}
+
+// One KINSOL solve (one load increment). RAII around the SUNDIALS objects.
+class NewtonSolver {
+ public:
+  NewtonSolver(const Assembler& assembler, CholmodSolver& linear, const SolverOptions& options)
+      : options_(options), n_(assembler.num_equations()) {
+    ctx_.assembler = &assembler;
+    ctx_.linear = &linear;
+    ctx_.K = assembler.pattern();
+    if (SUNContext_Create(nullptr, &sunctx_) != 0) throw std::runtime_error("SUNContext_Create");
+    u_ = N_VNew_Serial(n_, sunctx_);
+    uscale_ = N_VNew_Serial(n_, sunctx_);
+    fscale_ = N_VNew_Serial(n_, sunctx_);
+    A_ = SUNMatNewEmpty(sunctx_);
+    A_->content = &ctx_;
+    A_->ops->getid = matrix_id;
+    A_->ops->zero = matrix_zero;
+    A_->ops->destroy = matrix_destroy;
+    A_->ops->matvec = matrix_matvec;
+    LS_ = SUNLinSolNewEmpty(sunctx_);
+    LS_->content = &ctx_;
+    LS_->ops->gettype = ls_type;
+    LS_->ops->getid = ls_id;
+    LS_->ops->setup = ls_setup;
+    LS_->ops->solve = ls_solve;
+    LS_->ops->free = ls_free;
+    kmem_ = KINCreate(sunctx_);
+    if (!kmem_ || KINInit(kmem_, system_function, u_) != KIN_SUCCESS)
+      throw std::runtime_error("KINSOL initialization failed");
+    KINSetUserData(kmem_, &ctx_);
+    KINSetErrHandlerFn(kmem_, error_handler, &ctx_);
+    KINSetLinearSolver(kmem_, LS_, A_);
+    KINSetJacFn(kmem_, jacobian_function);
+    KINSetMaxSetupCalls(kmem_, 1);   // full Newton: a new tangent every iteration
+    KINSetNumMaxIters(kmem_, options.max_newton_iterations);
+    KINSetScaledStepTol(kmem_, options.step_tolerance);
+    // Displacements are scaled by the model size, θ (rad) by 1.
+    const Eigen::Matrix3Xd& X = assembler.problem().mesh.nodes;
+    const double size =
+        std::max((X.rowwise().maxCoeff() - X.rowwise().minCoeff()).norm(), 1e-12);
+    double* us = N_VGetArrayPointer_Serial(uscale_);
+    for (long i = 0; i < n_; ++i) us[i] = 1.0 / size;
+    if (assembler.theta_equation() >= 0) us[assembler.theta_equation()] = 1.0;
+    KINSetMaxNewtonStep(kmem_, 1e3 * std::sqrt(static_cast<double>(n_)));
+  }
+  ~NewtonSolver() {
+    KINFree(&kmem_);
+    SUNLinSolFree(LS_);
+    SUNMatDestroy(A_);
+    N_VDestroy(u_);
+    N_VDestroy(uscale_);
+    N_VDestroy(fscale_);
+    SUNContext_Free(&sunctx_);
+  }
+
+  NewtonContext& context() { return ctx_; }
+
+  // Solves R(z; loads) = 0 from z. Fills the record; returns true when converged.
+  bool solve(Eigen::VectorXd& z, const LoadValues& loads, IncrementRecord& record,
+             ResidualDetails& details) {
+    ctx_.loads = loads;
+    ctx_.residual_norms.clear();
+    ctx_.error.clear();
+    Eigen::VectorXd R;
+    {
+      const auto t0 = Clock::now();
+      const bool ok = ctx_.assembler->residual(z, loads, R, &details);
+      ctx_.assembly_seconds += seconds_since(t0);
+      if (!ok) {
+        record.message = "inverted element at the start of the increment";
+        return false;
+      }
+    }
+    const double r0 = R.size() ? R.cwiseAbs().maxCoeff() : 0.0;
+    const double ref = std::max({r0, details.external_force_norm, 1e-300});
+    const double target = std::max(options_.residual_tolerance * ref,
+                                   options_.absolute_residual_tolerance);
+    if (r0 <= target || n_ == 0) {
+      record.residual_norms = {r0};
+      record.converged = true;
+      return true;
+    }
+    N_VConst(1.0 / ref, fscale_);
+    KINSetFuncNormTol(kmem_, target / ref);
+    Eigen::Map<Eigen::VectorXd>(N_VGetArrayPointer_Serial(u_), n_) = z;
+    const int flag = KINSol(kmem_, u_, KIN_LINESEARCH, uscale_, fscale_);
+    long iterations = 0;
+    KINGetNumNonlinSolvIters(kmem_, &iterations);
+    record.newton_iterations = static_cast<int>(iterations);
+    Eigen::VectorXd z_new = Eigen::Map<Eigen::VectorXd>(N_VGetArrayPointer_Serial(u_), n_);
+    record.residual_norms = ctx_.residual_norms;
+    bool ok = false;
+    if (flag >= 0) {
+      const auto t0 = Clock::now();
+      const bool valid = ctx_.assembler->residual(z_new, loads, R, &details);
+      ctx_.assembly_seconds += seconds_since(t0);
+      if (valid) {
+        const double r = R.cwiseAbs().maxCoeff();
+        record.residual_norms.push_back(r);
+        // KIN_STEP_LT_STPTOL only means the step stalled: accept it when the residual is small.
+        ok = r <= (flag == KIN_STEP_LT_STPTOL ? 10.0 : 1.0) * target * (1.0 + 1e-12);
+        if (!ok) record.message = "Newton stalled at ||R|| = " + std::to_string(r) + " N";
+      }
+    } else {
+      record.message = std::string(KINGetReturnFlagName(flag)) +
+                       (ctx_.error.empty() ? "" : ": " + ctx_.error);
+    }
+    if (ok) z = z_new;
+    record.converged = ok;
+    return ok;
+  }
+
+ private:
+  const SolverOptions& options_;
+  long n_;
+  NewtonContext ctx_;
+  SUNContext sunctx_ = nullptr;
+  N_Vector u_ = nullptr, uscale_ = nullptr, fscale_ = nullptr;
+  SUNMatrix A_ = nullptr;
+  SUNLinearSolver LS_ = nullptr;
+  void* kmem_ = nullptr;
+};
+
+LoadValues interpolate(const LoadValues& a, const LoadValues& b, double t) {
+  LoadValues v = b;
+  for (std::size_t r = 0; r < v.fibre.size(); ++r) {
+    v.fibre[r].prestretch = a.fibre[r].prestretch + t * (b.fibre[r].prestretch - a.fibre[r].prestretch);
+    v.fibre[r].activation = a.fibre[r].activation + t * (b.fibre[r].activation - a.fibre[r].activation);
+  }
+  v.gravity = a.gravity + t * (b.gravity - a.gravity);
+  v.traction_scale = a.traction_scale + t * (b.traction_scale - a.traction_scale);
+  v.displacement_scale = a.displacement_scale + t * (b.displacement_scale - a.displacement_scale);
+  v.hinge_moment = a.hinge_moment + t * (b.hinge_moment - a.hinge_moment);
+  v.hinge_angle = a.hinge_angle + t * (b.hinge_angle - a.hinge_angle);
+  return v;
+}
+
+nlohmann::json vec_json(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+
+}  // namespace
+
+nlohmann::json StepSummary::to_json() const {
+  nlohmann::json j;
+  j["name"] = name;
+  j["converged"] = converged;
+  j["increments"] = increments;
+  j["failed_increments"] = failed_increments;
+  j["newton_iterations"] = newton_iterations;
+  j["factorizations"] = factorizations;
+  j["fallback_factorizations"] = fallback_factorizations;
+  j["wall_seconds"] = wall_seconds;
+  j["assembly_seconds"] = assembly_seconds;
+  j["factorization_seconds"] = factorization_seconds;
+  j["solve_seconds"] = solve_seconds;
+  j["max_displacement_mm"] = max_displacement;
+  nlohmann::json reactions = nlohmann::json::object();
+  for (const auto& [set, f] : reaction_force) reactions[set] = vec_json(f);
+  j["reaction_force_N"] = reactions;
+  j["hinge_angle_rad"] = hinge_angle;
+  j["hinge_angle_deg"] = hinge_angle * 180.0 / M_PI;
+  j["hinge_moment_Nmm"] = hinge_moment;
+  nlohmann::json hist = nlohmann::json::array();
+  for (const IncrementRecord& r : history)
+    hist.push_back({{"load_fraction", r.load_fraction},
+                    {"converged", r.converged},
+                    {"newton_iterations", r.newton_iterations},
+                    {"residual_norms_N", r.residual_norms},
+                    {"message", r.message}});
+  j["increment_history"] = hist;
+  if (!message.empty()) j["message"] = message;
+  return j;
+}
+
+nlohmann::json SolveSummary::to_json() const {
+  nlohmann::json j;
+  j["converged"] = converged;
+  j["num_nodes"] = num_nodes;
+  j["num_tets"] = num_tets;
+  j["num_equations"] = num_equations;
+  j["matrix_nonzeros"] = matrix_nonzeros;
+  j["wall_seconds"] = wall_seconds;
+  if (!message.empty()) j["message"] = message;
+  j["steps"] = nlohmann::json::array();
+  for (const StepSummary& s : steps) j["steps"].push_back(s.to_json());
+  return j;
+}
+
+std::string SolveSummary::report() const {
+  std::ostringstream os;
+  char line[256];
+  std::snprintf(line, sizeof line, "FE solve: %d nodes, %d tets, %d equations, %ld stored nonzeros\n",
+                num_nodes, num_tets, num_equations, matrix_nonzeros);
+  os << line;
+  os << "step                 conv  incr  cut  newton  max|u| mm   theta deg   moment Nmm   wall s\n";
+  for (const StepSummary& s : steps) {
+    std::snprintf(line, sizeof line, "%-20s %-5s %5d %4d %7d %10.4g %11.5g %12.5g %8.3f\n",
+                  s.name.substr(0, 20).c_str(), s.converged ? "yes" : "NO", s.increments,
+                  s.failed_increments, s.newton_iterations, s.max_displacement,
+                  s.hinge_angle * 180.0 / M_PI, s.hinge_moment, s.wall_seconds);
+    os << line;
+    if (!s.message.empty()) os << "  " << s.message << "\n";
+  }
+  std::snprintf(line, sizeof line, "%s in %.3f s\n", converged ? "converged" : "FAILED", wall_seconds);
+  os << line;
+  if (!message.empty()) os << message << "\n";
+  return os.str();
+}
+
+SolveSummary solve(const Problem& problem, const SolverOptions& options, State* state_in) {
+  const auto t_start = Clock::now();
+  const Assembler assembler(problem);   // validates
+  const Mesh& mesh = problem.mesh;
+  State local;
+  State& state = state_in ? *state_in : local;
+  if (!state.initialized) {
+    state = State{};
+    state.displacement = Eigen::Matrix3Xd::Zero(3, mesh.num_nodes());
+    state.loads.fibre.assign(mesh.region_names.size(), FibreLoad{});
+    state.initialized = true;
+  }
+  if (state.displacement.cols() != mesh.num_nodes() ||
+      state.loads.fibre.size() != mesh.region_names.size())
+    throw std::invalid_argument("solver state does not match the mesh");
+
+  SolveSummary summary;
+  summary.num_nodes = mesh.num_nodes();
+  summary.num_tets = mesh.num_tets();
+  summary.num_equations = assembler.num_equations();
+  summary.matrix_nonzeros = assembler.pattern().nonzeros();
+  summary.converged = true;
+
+  CholmodSolver linear;
+  NewtonSolver newton(assembler, linear, options);
+  NewtonContext& ctx = newton.context();
+
+  for (std::size_t s = 0; s < problem.steps.size(); ++s) {
+    const LoadStep& step = problem.steps[s];
+    StepSummary out;
+    out.name = step.name.empty() ? "step-" + std::to_string(s + 1) : step.name;
+    const auto t_step = Clock::now();
+    const double a0 = ctx.assembly_seconds, f0 = ctx.factorization_seconds,
+                 s0 = ctx.solve_seconds;
+    const int nf0 = ctx.factorizations, fb0 = ctx.fallbacks;
+
+    // Start values (a mode switch starts from the current θ and moment) and targets.
+    LoadValues start = state.loads;
+    start.hinge_angle = state.hinge_angle;
+    start.hinge_moment = state.hinge_moment;
+    LoadValues target = start;
+    for (const auto& [name, load] : step.fibre) target.fibre[mesh.region(name)] = load;
+    if (step.gravity) target.gravity = *step.gravity;
+    if (step.traction_scale) target.traction_scale = *step.traction_scale;
+    if (step.displacement_scale) target.displacement_scale = *step.displacement_scale;
+    if (step.hinge_moment) {
+      target.hinge_mode = HingeMode::moment;
+      target.hinge_moment = *step.hinge_moment;
+    }
+    if (step.hinge_angle) {
+      target.hinge_mode = HingeMode::angle;
+      target.hinge_angle = *step.hinge_angle;
+    }
+    start.hinge_mode = target.hinge_mode;
+
+    double fraction = 0.0;
+    double increment = std::min(1.0 / step.increments, options.max_increment);
+    out.converged = true;
+    while (fraction < 1.0 - 1e-12) {
+      const double next = std::min(1.0, fraction + increment);
+      const LoadValues loads = interpolate(start, target, next);
+      Eigen::VectorXd z = assembler.unknowns(state.displacement, state.hinge_angle);
+      if (assembler.theta_equation() >= 0 && loads.hinge_mode == HingeMode::angle)
+        z[assembler.theta_equation()] = loads.hinge_angle;
+      IncrementRecord record;
+      record.load_fraction = next;
+      ResidualDetails details;
+      const bool ok = newton.solve(z, loads, record, details);
+      out.newton_iterations += record.newton_iterations;
+      if (options.verbose)
+        std::fprintf(stderr, "  %s: load %.4f, %d Newton iterations, %s %s\n", out.name.c_str(),
+                     next, record.newton_iterations, ok ? "converged" : "FAILED",
+                     record.message.c_str());
+      out.history.push_back(record);
+      if (ok) {
+        fraction = next;
+        ++out.increments;
+        Eigen::Matrix3Xd x;
+        assembler.positions(z, loads, x);
+        state.displacement = x - mesh.nodes;
+        state.hinge_angle = assembler.theta(z);
+        state.hinge_moment = loads.hinge_mode == HingeMode::moment ? loads.hinge_moment
+                                                                    : details.hinge_reaction;
+        if (assembler.theta_equation() < 0) state.hinge_moment = 0.0;
+        state.loads = loads;
+        out.reaction_force.clear();
+        for (const DirichletCondition& d : problem.dirichlet) {
+          Eigen::Vector3d f = Eigen::Vector3d::Zero();
+          for (int a : mesh.node_set(d.node_set)) f += details.nodal_residual.col(a);
+          out.reaction_force[d.node_set] = f;
+        }
+        if (options.after_increment) options.after_increment(state, static_cast<int>(s), out.increments);
+        if (record.newton_iterations <= options.fast_iterations)
+          increment = std::min(increment * options.growth_factor, options.max_increment);
+      } else {
+        ++out.failed_increments;
+        increment *= options.cutback_factor;
+        if (increment < options.min_increment) {
+          out.converged = false;
+          std::ostringstream msg;
+          msg << "step " << s + 1 << " ('" << out.name << "') failed at load fraction " << next
+              << " (last converged " << fraction << ") after " << out.failed_increments
+              << " cut-backs: " << record.message << "; residual norms (N):";
+          for (double r : record.residual_norms) msg << " " << r;
+          out.message = msg.str();
+          break;
+        }
+      }
+    }
+    out.max_displacement = state.displacement.colwise().norm().maxCoeff();
+    out.hinge_angle = state.hinge_angle;
+    out.hinge_moment = state.hinge_moment;
+    out.wall_seconds = seconds_since(t_step);
+    out.assembly_seconds = ctx.assembly_seconds - a0;
+    out.factorization_seconds = ctx.factorization_seconds - f0;
+    out.solve_seconds = ctx.solve_seconds - s0;
+    out.factorizations = ctx.factorizations - nf0;
+    out.fallback_factorizations = ctx.fallbacks - fb0;
+    summary.steps.push_back(out);
+    if (!out.converged) {
+      summary.converged = false;
+      summary.message = out.message;
+      break;
+    }
+    if (options.after_step) options.after_step(state, static_cast<int>(s));
+  }
+  summary.wall_seconds = seconds_since(t_start);
+  return summary;
+}
+
+}  // namespace prestretch::fe
