@@ -32,5 +32,6 @@ prestretch_test(test_backends SOURCES test_backends.cpp LIBS prestretch::fe_back
 
 # --- fe core ---
 prestretch_test(test_fe_material SOURCES test_fe_material.cpp LIBS prestretch::fe)
+prestretch_test(test_fe_mesh SOURCES test_fe_mesh.cpp LIBS prestretch::fe)
 
 # --- study ---
