@@ -26,12 +26,21 @@ prestretch_test(test_design_table SOURCES test_design_table.cpp LIBS prestretch:
 prestretch_test(test_doe_sobol SOURCES test_doe_sobol.cpp LIBS prestretch::doe)
 
 # --- surrogate ---
+prestretch_test(test_rbf SOURCES test_rbf.cpp LIBS prestretch::surrogate)
 
 # --- sensitivity, optimizer, backends ---
 prestretch_test(test_backends SOURCES test_backends.cpp LIBS prestretch::fe_backend)
+prestretch_test(test_sobol SOURCES test_sobol.cpp LIBS prestretch::sensitivity prestretch::fe_backend)
 
 # --- fe core ---
+prestretch_test(test_fe_solver SOURCES test_fe_solver.cpp LIBS prestretch::fe)
 prestretch_test(test_fe_material SOURCES test_fe_material.cpp LIBS prestretch::fe)
 prestretch_test(test_fe_mesh SOURCES test_fe_mesh.cpp LIBS prestretch::fe)
 
+# --- elbow (line-of-action yardstick) ---
+prestretch_test(test_line_of_action SOURCES test_line_of_action.cpp LIBS prestretch::arm)
+
 # --- study ---
+prestretch_test(test_study_file SOURCES test_study_file.cpp LIBS prestretch::study)
+prestretch_test(test_store SOURCES test_store.cpp LIBS prestretch::study SQLite::SQLite3)
+prestretch_test(test_command_backend SOURCES test_command_backend.cpp LIBS prestretch::fe_backend)
