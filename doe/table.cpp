@@ -98,6 +98,7 @@ Table read_csv(const std::filesystem::path& path) {
       row[j] = v;
     }
     rows.push_back(std::move(row));
+    table.row_lines.push_back(line_number);
   }
   if (!have_header) throw std::runtime_error(path.string() + ": empty file (expected a header line)");
   if (rows.empty()) throw std::runtime_error(path.string() + ": no data rows after the header");
