@@ -14,6 +14,7 @@ prestretch_library(fe_backend
   HEADERS ${fe_backend_headers}
   PUBLIC_LIBS prestretch::doe nlohmann_json::nlohmann_json
   PRIVATE_LIBS ${fe_backend_private_libs})
+target_sources(prestretch_fe_backend PRIVATE command.cpp)  # per-point external solver (study owner)
 if(TARGET prestretch_surrogate)
   target_link_libraries(prestretch_fe_backend PUBLIC prestretch::surrogate)
   target_compile_definitions(prestretch_fe_backend PRIVATE PRESTRETCH_HAVE_SURROGATE=1)
