@@ -1,3 +1,5 @@
 # Benchmarks: programs that print numbers. Not run by ctest.
 add_executable(bench_sobol bench_sobol.cpp)
 target_link_libraries(bench_sobol PRIVATE prestretch::sensitivity prestretch::fe_backend)
+add_executable(bench_rbf bench_rbf.cpp)
+target_link_libraries(bench_rbf PRIVATE prestretch::surrogate)

@@ -4,3 +4,5 @@ prestretch_library(surrogate
   HEADERS rbf.hpp
   PUBLIC_LIBS prestretch::doe Eigen3::Eigen nlohmann_json::nlohmann_json
   PRIVATE_LIBS NLopt::nlopt)
+# Lets the compiler vectorise std::sqrt in the batch prediction kernel (errno is never read).
+target_compile_options(prestretch_surrogate PRIVATE -fno-math-errno)

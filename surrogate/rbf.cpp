@@ -40,6 +40,11 @@ struct Solve {
   double loo_mse = 0.0;
   double gcv = 0.0;
   double condition_lower = 0.0;  // (max L_ii / min L_ii)^2 <= cond_2(B)
+  VectorXd b;                    // tail coefficients
+  // Rounding bound of evaluating the interpolant: eps (sum |w_i| max phi + sum |b_j|). Near the
+  // flat limit (large c) the weights grow without bound and cancel; past this point predictions,
+  // gradients and the LOO criterion itself are rounding noise.
+  double rounding = 0.0;
   MatrixXd A;                    // Phi - lambda I (kept for the tail and the final condition)
   MatrixXd B;                    // -Z^T A Z
 };
@@ -88,7 +93,11 @@ Solve solve(const FitData& data, double c, const VectorXd& s, double lambda) {
   // cancels, so the same expression is the lambda -> 0 limit for interpolation.
   const double tr = out.diag.sum();
   out.gcv = static_cast<double>(data.n) * out.w.squaredNorm() / (tr * tr);
-  out.ok = std::isfinite(out.loo_mse) && std::isfinite(out.gcv);
+  // Tail from the first block row: P b = y - A w (consistent, P has full column rank).
+  out.b = data.qr.solve(VectorXd(data.yn - out.A * out.w));
+  out.rounding = std::numeric_limits<double>::epsilon() *
+                 (out.w.lpNorm<1>() * out.A.cwiseAbs().maxCoeff() + out.b.lpNorm<1>());
+  out.ok = std::isfinite(out.loo_mse) && std::isfinite(out.gcv) && out.b.allFinite();
   return out;
 }
 
@@ -279,8 +288,9 @@ RbfModel fit_rbf(const MatrixXd& X, const VectorXd& y, const std::vector<doe::Va
   auto criterion = [&](double c, const VectorXd& s, double lambda) {
     ++evaluations;
     const Solve sol = solve(data, c, s, lambda);
-    // Beyond ~1e13 the criterion itself is rounding noise: treat as infeasible.
-    if (!sol.ok || sol.condition_lower > 1e13) return std::numeric_limits<double>::infinity();
+    // Past these limits the criterion itself is rounding noise: treat as infeasible.
+    if (!sol.ok || sol.condition_lower > 1e14 || sol.rounding > options.max_rounding)
+      return std::numeric_limits<double>::infinity();
     const double v = options.criterion == Criterion::loo ? sol.loo_mse : sol.gcv;
     best_seen = std::min(best_seen, v);
     return v;
@@ -363,21 +373,18 @@ RbfModel fit_rbf(const MatrixXd& X, const VectorXd& y, const std::vector<doe::Va
   if (!sol.ok)
     throw std::runtime_error("RBF fit: the augmented system is numerically singular at shape " + fmt(c) +
                              " (Cholesky of the reduced matrix failed); give a smaller --shape or use smoothing");
-  // Tail from the first block row: P b = y - A w (consistent, P has full column rank).
-  const VectorXd b = data.qr.solve(VectorXd(data.yn - sol.A * sol.w));
-
   model.output_mean_ = mean;
   model.output_std_ = stdev;
   model.weights_ = sol.w;
-  model.tail_ = b;
+  model.tail_ = sol.b;
   model.shape_ = c;
   model.scales_ = s;
   model.ridge_ = lambda;
   model.finalize();
 
-  // Report: residuals of the smoothed fit are -lambda w (normalised units).
+  // Report: fitted values are the model evaluated at the data (so rounding shows, if any).
   rep.observed = y;
-  rep.fitted = (data.yn + lambda * sol.w).array() * stdev + mean;
+  rep.fitted = model.predict(X);
   rep.loo_predicted = (data.yn - sol.loo_error).array() * stdev + mean;
   const VectorXd res = y - rep.fitted;
   const VectorXd loo = y - rep.loo_predicted;
@@ -404,6 +411,9 @@ RbfModel fit_rbf(const MatrixXd& X, const VectorXd& y, const std::vector<doe::Va
   if (!(rep.condition_estimate < options.condition_warning))
     rep.warnings.push_back("ill-conditioned system (condition " + fmt(rep.condition_estimate) +
                            "): weights are sensitive to rounding; consider a smaller shape or smoothing");
+  if (sol.rounding > options.max_rounding)
+    rep.warnings.push_back("predictions carry rounding errors of about " + fmt(sol.rounding * stdev) +
+                           " (large weights that cancel, near the flat limit): use a smaller shape");
   if (tune_c && (c <= options.shape_min * 1.0001 || c >= options.shape_max * 0.9999))
     rep.warnings.push_back("the shape parameter " + fmt(c) + " is at the end of its search range [" +
                            fmt(options.shape_min) + ", " + fmt(options.shape_max) + "]");
@@ -434,19 +444,84 @@ void RbfModel::finalize() {
   scaled_centres_ = centres_ * scales_.asDiagonal();
 }
 
+namespace {
+
+// acc[p] += sum_i w_i sqrt(c^2 + sum_j (V_j[p] - C_ij)^2) for a block of k points, V column-major
+// (leading dimension ld), C the n x d scaled centres (column-major). Points are the innermost loop
+// so it vectorises across points; the sum over j and i runs in the same order as the single-point
+// predict(), so both give the same bits.
+template <int D>
+[[gnu::always_inline]] inline void mq_block_fixed(const double* __restrict V, Eigen::Index ld, Eigen::Index k,
+                                                  const double* __restrict C, Eigen::Index n,
+                                                  const double* __restrict w, double c2, double* __restrict acc) {
+  for (Eigen::Index i = 0; i < n; ++i) {
+    double ci[D];
+    for (int j = 0; j < D; ++j) ci[j] = C[i + j * n];
+    const double wi = w[i];
+    for (Eigen::Index p = 0; p < k; ++p) {
+      double r2 = c2;
+      for (int j = 0; j < D; ++j) {
+        const double t = V[p + j * ld] - ci[j];
+        r2 += t * t;
+      }
+      acc[p] += wi * std::sqrt(r2);
+    }
+  }
+}
+
+// Runtime-dimension fallback, same arithmetic order (r2 accumulated in a scratch array).
+[[gnu::always_inline]] inline void mq_block_any(const double* __restrict V, Eigen::Index ld, Eigen::Index k,
+                                                Eigen::Index d, const double* __restrict C, Eigen::Index n,
+                                                const double* __restrict w, double c2, double* __restrict acc,
+                                                double* __restrict r2) {
+  for (Eigen::Index i = 0; i < n; ++i) {
+    for (Eigen::Index p = 0; p < k; ++p) r2[p] = c2;
+    for (Eigen::Index j = 0; j < d; ++j) {
+      const double cij = C[i + j * n];
+      for (Eigen::Index p = 0; p < k; ++p) {
+        const double t = V[p + j * ld] - cij;
+        r2[p] += t * t;
+      }
+    }
+    const double wi = w[i];
+    for (Eigen::Index p = 0; p < k; ++p) acc[p] += wi * std::sqrt(r2[p]);
+  }
+}
+
+// An AVX2 clone is picked at load time where the CPU has it. No FMA in either clone, and the
+// vectorisation is across points (no reassociation), so every clone rounds identically.
+[[gnu::target_clones("avx2", "default")]] void mq_block(const double* V, Eigen::Index ld, Eigen::Index k,
+                                                         Eigen::Index d, const double* C, Eigen::Index n,
+                                                         const double* w, double c2, double* acc, double* r2) {
+  switch (d) {
+    case 1: mq_block_fixed<1>(V, ld, k, C, n, w, c2, acc); break;
+    case 2: mq_block_fixed<2>(V, ld, k, C, n, w, c2, acc); break;
+    case 3: mq_block_fixed<3>(V, ld, k, C, n, w, c2, acc); break;
+    case 4: mq_block_fixed<4>(V, ld, k, C, n, w, c2, acc); break;
+    case 5: mq_block_fixed<5>(V, ld, k, C, n, w, c2, acc); break;
+    case 6: mq_block_fixed<6>(V, ld, k, C, n, w, c2, acc); break;
+    case 7: mq_block_fixed<7>(V, ld, k, C, n, w, c2, acc); break;
+    case 8: mq_block_fixed<8>(V, ld, k, C, n, w, c2, acc); break;
+    default: mq_block_any(V, ld, k, d, C, n, w, c2, acc, r2); break;
+  }
+}
+
+}  // namespace
+
 double RbfModel::predict(const VectorXd& x) const {
   const Index d = dimension();
   if (x.size() != d)
     throw std::invalid_argument("point has " + std::to_string(x.size()) + " values, the model has " +
                                 std::to_string(d) + " variables");
-  VectorXd u(d), v(d);
+  VectorXd v(d);
+  double f = tail_[0];
   for (Index j = 0; j < d; ++j) {
     const auto& var = variables_[static_cast<std::size_t>(j)];
-    u[j] = (x[j] - var.lower) / (var.upper - var.lower);
-    v[j] = u[j] * scales_[j];
+    const double u = (x[j] - var.lower) * (1.0 / (var.upper - var.lower));
+    f += tail_[j + 1] * u;
+    v[j] = u * scales_[j];
   }
   const double c2 = shape_ * shape_;
-  double f = tail_[0] + tail_.tail(d).dot(u);
   for (Index i = 0; i < centres_.rows(); ++i) {
     double r2 = c2;
     for (Index j = 0; j < d; ++j) {
@@ -464,26 +539,25 @@ VectorXd RbfModel::predict(const MatrixXd& X) const {
     throw std::invalid_argument("points have " + std::to_string(X.cols()) + " columns, the model has " +
                                 std::to_string(d) + " variables");
   VectorXd out(X.rows());
-  constexpr Index block = 256;  // keeps one block of scaled points in L1 while looping over centres
+  constexpr Index block = 512;  // one block of scaled points stays in L1 while looping over centres
   const double c2 = shape_ * shape_;
-  Eigen::ArrayXXd V(block, d);
-  Eigen::ArrayXd r2(block), acc(block);
+  MatrixXd V(block, d);
+  VectorXd acc(block), scratch(block);
   for (Index start = 0; start < X.rows(); start += block) {
     const Index k = std::min(block, X.rows() - start);
     acc.head(k).setConstant(tail_[0]);
     for (Index j = 0; j < d; ++j) {
       const auto& var = variables_[static_cast<std::size_t>(j)];
       const double inv = 1.0 / (var.upper - var.lower);
-      V.col(j).head(k) = (X.col(j).segment(start, k).array() - var.lower) * inv;
-      acc.head(k) += tail_[j + 1] * V.col(j).head(k);
-      V.col(j).head(k) *= scales_[j];
+      for (Index p = 0; p < k; ++p) {
+        const double u = (X(start + p, j) - var.lower) * inv;
+        acc[p] += tail_[j + 1] * u;
+        V(p, j) = u * scales_[j];
+      }
     }
-    for (Index i = 0; i < centres_.rows(); ++i) {
-      r2.head(k).setConstant(c2);
-      for (Index j = 0; j < d; ++j) r2.head(k) += (V.col(j).head(k) - scaled_centres_(i, j)).square();
-      acc.head(k) += weights_[i] * r2.head(k).sqrt();
-    }
-    out.segment(start, k) = (output_mean_ + output_std_ * acc.head(k)).matrix();
+    mq_block(V.data(), block, k, d, scaled_centres_.data(), scaled_centres_.rows(), weights_.data(), c2,
+             acc.data(), scratch.data());
+    for (Index p = 0; p < k; ++p) out[start + p] = output_mean_ + output_std_ * acc[p];
   }
   return out;
 }

@@ -58,6 +58,10 @@ struct RbfOptions {
   double tolerance = 1e-4;       // relative tolerance on log-parameters in the refinement
   double duplicate_tolerance = 1e-12;  // unit-cube distance below which two points are duplicates
   double condition_warning = 1e12;     // warn above this 2-norm condition of the reduced matrix
+  // Tuning rejects parameters whose interpolant cannot be evaluated more accurately than this
+  // (normalised-output units, bound eps * (sum |w_i| max phi + sum |b_j|)): near the flat limit
+  // the weights grow and cancel, and the LOO criterion would be chasing rounding noise.
+  double max_rounding = 1e-10;
 };
 
 struct AccuracyReport {
