@@ -24,6 +24,7 @@ add_test(NAME layering COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_layering.s
 # --- doe ---
 prestretch_test(test_design_table SOURCES test_design_table.cpp LIBS prestretch::doe)
 prestretch_test(test_doe_sobol SOURCES test_doe_sobol.cpp LIBS prestretch::doe)
+prestretch_test(test_doe_sampling SOURCES test_doe_sampling.cpp LIBS prestretch::doe)
 
 # --- surrogate ---
 prestretch_test(test_rbf SOURCES test_rbf.cpp LIBS prestretch::surrogate)
@@ -37,6 +38,7 @@ prestretch_test(test_fe_solver SOURCES test_fe_solver.cpp LIBS prestretch::fe)
 prestretch_test(test_fe_material SOURCES test_fe_material.cpp LIBS prestretch::fe)
 prestretch_test(test_fe_mesh SOURCES test_fe_mesh.cpp LIBS prestretch::fe)
 prestretch_test(test_fe_vtu SOURCES test_fe_vtu.cpp LIBS prestretch::fe)
+prestretch_test(test_fe_homogeneous SOURCES test_fe_homogeneous.cpp LIBS prestretch::fe)
 
 # --- elbow (line-of-action yardstick) ---
 prestretch_test(test_line_of_action SOURCES test_line_of_action.cpp LIBS prestretch::arm)
