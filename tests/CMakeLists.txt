@@ -42,6 +42,9 @@ prestretch_test(test_fe_vtu SOURCES test_fe_vtu.cpp LIBS prestretch::fe)
 # --- elbow (line-of-action yardstick) ---
 prestretch_test(test_line_of_action SOURCES test_line_of_action.cpp LIBS prestretch::arm)
 
+# --- elbow (line-of-action yardstick) ---
+prestretch_test(test_line_of_action SOURCES test_line_of_action.cpp LIBS prestretch::arm)
+
 # --- study ---
 prestretch_test(test_study_file SOURCES test_study_file.cpp LIBS prestretch::study)
 prestretch_test(test_store SOURCES test_store.cpp LIBS prestretch::study SQLite::SQLite3)

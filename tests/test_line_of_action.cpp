@@ -1,0 +1,98 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "fe_backend/arm/line_of_action.hpp"
+
+using namespace prestretch;
+using namespace prestretch::arm;
+
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+double rad(double d) { return d * kPi / 180.0; }
+const std::vector<double> kPaperOptimum{0.41137, 0.1574, 0.35413, 0.19412, 0.4252};  // paper Table 6
+}  // namespace
+
+TEST(LineOfAction, LengthRateIsTheDerivativeOfLength) {
+  const auto g = ElbowGeometry::standard();
+  for (std::size_t m = 0; m < g.muscles.size(); ++m)
+    for (double d : {0.0, 45.0, 62.1, 100.0, 140.0}) {
+      const double h = 1e-6, t = rad(d);
+      const double fd = (g.length(m, t + h) - g.length(m, t - h)) / (2 * h);
+      EXPECT_NEAR(g.length_rate(m, t), fd, 1e-6) << g.muscles[m].name << " at " << d;
+    }
+}
+
+TEST(LineOfAction, MomentArmsMatchTheAnatomy) {
+  // DESIGN.md / Pigeon et al. 1996 at 60° flexion; the synthetic geometry is within a few mm.
+  const auto g = ElbowGeometry::standard();
+  const double t = rad(60.0);
+  EXPECT_NEAR(g.moment_arm(0, t), -8.0, 2.0);   // anconeus
+  EXPECT_NEAR(g.moment_arm(1, t), 40.0, 5.0);   // biceps: 35 at 60°, 47 at 90°
+  EXPECT_NEAR(g.moment_arm(1, rad(90.0)), 47.0, 3.0);
+  EXPECT_NEAR(g.moment_arm(2, t), 21.0, 3.0);   // brachialis
+  EXPECT_NEAR(g.moment_arm(3, t), 41.0, 4.0);   // brachioradialis
+  EXPECT_NEAR(g.moment_arm(4, t), -22.0, 1e-12);  // triceps wraps at constant radius
+}
+
+TEST(LineOfAction, ReportedAnglesAreEquilibria) {
+  const auto g = ElbowGeometry::standard();
+  const auto p = fe::MaterialParameters::muscle();
+  const auto r = run_protocol(g, kPaperOptimum, p);
+  const std::vector<double> none(5, 0.0), ext{1, 0, 0, 0, 1}, flex{0, 1, 1, 1, 0};
+  // Net moment vanishes at each step's angle (scale: gravity moment ≈ 2.7e3 N·mm).
+  EXPECT_NEAR(elbow_moment(g, kPaperOptimum, p, none, rad(r.theta_ls1), 0.0, false), 0.0, 1e-6);
+  EXPECT_NEAR(elbow_moment(g, kPaperOptimum, p, none, rad(r.theta_ini), r.elbow_moment_Nmm, false), 0.0, 1e-9);
+  EXPECT_NEAR(elbow_moment(g, kPaperOptimum, p, none, rad(r.theta_ls3), r.elbow_moment_Nmm, true), 0.0, 1e-6);
+  EXPECT_NEAR(elbow_moment(g, kPaperOptimum, p, ext, rad(r.theta_ex), r.elbow_moment_Nmm, true), 0.0, 1e-6);
+  EXPECT_NEAR(elbow_moment(g, kPaperOptimum, p, flex, rad(r.theta_fl), r.elbow_moment_Nmm, true), 0.0, 1e-6);
+  // Eqs. 11-12.
+  EXPECT_NEAR(r.r, (r.theta_fl - 62.1) / (r.theta_fl - r.theta_ex), 1e-12);
+  EXPECT_NEAR(r.rom, r.theta_fl - r.theta_ex, 1e-12);
+}
+
+TEST(LineOfAction, Physiology) {
+  const auto g = ElbowGeometry::standard();
+  const auto r = run_protocol(g, kPaperOptimum);
+  EXPECT_LT(r.theta_ls3, r.theta_ini);   // gravity alone extends with the humerus vertical
+  EXPECT_LT(r.theta_ex, r.theta_ls3);    // extensors extend
+  EXPECT_GT(r.theta_fl, r.theta_ini);    // flexors flex
+  // Magnitudes of DESIGN.md's plausibility check (Θ_Ex ≈ −20°, Θ_Fl ≈ 96°, M_E ≈ 970 N·mm, r ≈ 0.30).
+  EXPECT_GT(r.theta_fl, 70.0);
+  EXPECT_LT(r.theta_fl, 110.0);
+  EXPECT_LT(r.theta_ex, 0.0);
+  EXPECT_GT(r.elbow_moment_Nmm, 200.0);
+  EXPECT_LT(r.elbow_moment_Nmm, 2000.0);
+  EXPECT_GT(r.r, 0.15);
+  EXPECT_LT(r.r, 0.45);
+  // The biceps sits on the ascending limb: more pre-stretch, more flexion.
+  auto more = kPaperOptimum;
+  more[1] += 0.1;
+  EXPECT_GT(run_protocol(g, more).theta_fl, r.theta_fl);
+  // The antagonist's passive force rises as it is stretched: triceps at LS-6 vs LS-3.
+  EXPECT_GT(r.steps[5].muscle_force_N[4], r.steps[2].muscle_force_N[4]);
+}
+
+TEST(LineOfAction, BackendRangeContainsTheTarget) {
+  LineOfActionBackend backend;
+  ASSERT_EQ(backend.variables().size(), 5u);
+  double lo = 1.0, hi = 0.0;
+  // A coarse 3^5 grid of the design box: the measured r̃ = 0.519 must lie inside the range.
+  for (int i = 0; i < 243; ++i) {
+    fe_backend::NamedValues point;
+    int code = i;
+    for (const auto& v : backend.variables()) {
+      point[v.name] = v.lower + (v.upper - v.lower) * 0.5 * (code % 3);
+      code /= 3;
+    }
+    const auto e = backend.evaluate(point);
+    ASSERT_EQ(e.status, fe_backend::Status::ok) << e.message;
+    lo = std::min(lo, e.responses.at("r"));
+    hi = std::max(hi, e.responses.at("r"));
+  }
+  EXPECT_LT(lo, 0.519 - 0.1);
+  EXPECT_GT(hi, 0.519);
+  const auto missing = backend.evaluate({{"an", 0.1}});
+  EXPECT_EQ(missing.status, fe_backend::Status::failed);
+  EXPECT_NE(missing.message.find("bi"), std::string::npos);
+}
