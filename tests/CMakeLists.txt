@@ -32,6 +32,7 @@ prestretch_test(test_rbf SOURCES test_rbf.cpp LIBS prestretch::surrogate)
 # --- sensitivity, optimizer, backends ---
 prestretch_test(test_backends SOURCES test_backends.cpp LIBS prestretch::fe_backend)
 prestretch_test(test_sobol SOURCES test_sobol.cpp LIBS prestretch::sensitivity prestretch::fe_backend)
+prestretch_test(test_optimizer SOURCES test_optimizer.cpp LIBS prestretch::optimizer)
 
 # --- fe core ---
 prestretch_test(test_fe_solver SOURCES test_fe_solver.cpp LIBS prestretch::fe)
