@@ -25,6 +25,7 @@ add_test(NAME layering COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_layering.s
 prestretch_test(test_design_table SOURCES test_design_table.cpp LIBS prestretch::doe)
 prestretch_test(test_doe_sobol SOURCES test_doe_sobol.cpp LIBS prestretch::doe)
 prestretch_test(test_doe_sampling SOURCES test_doe_sampling.cpp LIBS prestretch::doe)
+prestretch_cli_test(cli_doe cli_doe.sh)
 
 # --- surrogate ---
 prestretch_test(test_rbf SOURCES test_rbf.cpp LIBS prestretch::surrogate)
