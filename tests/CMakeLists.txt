@@ -41,8 +41,14 @@ prestretch_test(test_fe_material SOURCES test_fe_material.cpp LIBS prestretch::f
 prestretch_test(test_fe_mesh SOURCES test_fe_mesh.cpp LIBS prestretch::fe)
 prestretch_test(test_fe_vtu SOURCES test_fe_vtu.cpp LIBS prestretch::fe)
 prestretch_test(test_fe_homogeneous SOURCES test_fe_homogeneous.cpp LIBS prestretch::fe)
-prestretch_test(test_fe_homogeneous SOURCES test_fe_homogeneous.cpp LIBS prestretch::fe)
 
 # --- elbow (line-of-action yardstick) ---
 prestretch_test(test_line_of_action SOURCES test_line_of_action.cpp LIBS prestretch::arm)
 
+# --- elbow (line-of-action yardstick) ---
+prestretch_test(test_line_of_action SOURCES test_line_of_action.cpp LIBS prestretch::arm)
+
+# --- study ---
+prestretch_test(test_study_file SOURCES test_study_file.cpp LIBS prestretch::study)
+prestretch_test(test_store SOURCES test_store.cpp LIBS prestretch::study SQLite::SQLite3)
+prestretch_test(test_command_backend SOURCES test_command_backend.cpp LIBS prestretch::fe_backend)
