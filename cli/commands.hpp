@@ -11,5 +11,6 @@ void register_sobol(CLI::App& app);      // cmd_sobol.cpp
 void register_optimize(CLI::App& app);   // cmd_optimize.cpp
 void register_fe(CLI::App& app);         // cmd_fe.cpp: fe run
 void register_study(CLI::App& app);      // cmd_study.cpp: study run|status|report
+void register_arm(CLI::App& app);        // cmd_arm.cpp: arm mesh|run|scenarios
 
 }  // namespace prestretch::cli

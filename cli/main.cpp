@@ -17,6 +17,7 @@ int main(int argc, char** argv) {
   register_optimize(app);
   register_fe(app);
   register_study(app);
+  register_arm(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
