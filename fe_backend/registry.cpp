@@ -5,9 +5,7 @@
 #include "fe_backend/analytic.hpp"
 #include "fe_backend/backend.hpp"
 #include "fe_backend/batch_command.hpp"
-#ifdef PRESTRETCH_HAVE_SURROGATE
 #include "fe_backend/surrogate_backend.hpp"
-#endif
 
 namespace prestretch::fe_backend {
 
@@ -24,11 +22,7 @@ std::unique_ptr<Backend> make_backend(std::string_view spec) {
     if (spec.starts_with("model:")) {
       const std::string file(spec.substr(6));
       if (file.empty()) throw std::invalid_argument("model: needs a model file (model:FILE.json)");
-#ifdef PRESTRETCH_HAVE_SURROGATE
       return std::make_unique<SurrogateBackend>(file);
-#else
-      throw std::invalid_argument("model: backends need the surrogate library, which is not built");
-#endif
     }
     if (spec.starts_with("batch:")) return std::make_unique<BatchCommandBackend>(parse_batch_spec(spec.substr(6)));
   } catch (const std::invalid_argument& e) {

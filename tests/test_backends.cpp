@@ -234,3 +234,50 @@ TEST(BatchCommand, FailingProgramFailsEveryPointWithTheReason) {
     EXPECT_NE(ev[1].message.find("time-out"), std::string::npos) << ev[1].message;
   }
 }
+
+#include "fe_backend/surrogate_backend.hpp"
+#include "surrogate/rbf.hpp"
+
+TEST(ModelBackend, PredictsWhatTheRbfModelPredicts) {
+  // Fit on 40 random points of a smooth function, save, load through make_backend("model:...").
+  std::mt19937_64 rng(9);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  std::vector<prestretch::doe::Variable> vars = {{"p", 0.05, 0.45}, {"q", -1.0, 2.0}};
+  Eigen::MatrixXd X(40, 2);
+  Eigen::VectorXd y(40);
+  for (int i = 0; i < 40; ++i) {
+    X(i, 0) = 0.05 + 0.4 * U(rng);
+    X(i, 1) = -1.0 + 3.0 * U(rng);
+    y[i] = std::sin(8 * X(i, 0)) + X(i, 1) * X(i, 1);
+  }
+  const auto model = prestretch::surrogate::fit_rbf(X, y, vars, "r");
+  const fs::path dir = fresh_dir("model");
+  const fs::path file = dir / "model.json";
+  model.save(file);
+  auto backend = fb::make_backend("model:" + file.string());
+  EXPECT_EQ(backend->responses(), std::vector<std::string>{"r"});
+  ASSERT_EQ(backend->variables().size(), 2u);
+  EXPECT_EQ(backend->variables()[1].name, "q");
+  std::vector<fb::NamedValues> pts;
+  for (int i = 0; i < 5; ++i) pts.push_back({{"p", 0.05 + 0.1 * i}, {"q", -1.0 + 0.7 * i}});
+  pts.push_back({{"p", 0.9}, {"q", 0.0}});  // outside the box: extrapolated, flagged
+  const auto ev = backend->evaluate_batch(pts);
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    ASSERT_EQ(ev[i].status, fb::Status::ok);
+    const Eigen::Vector2d x(pts[i].at("p"), pts[i].at("q"));
+    EXPECT_DOUBLE_EQ(ev[i].responses.at("r"), model.predict(Eigen::VectorXd(x)));
+  }
+  EXPECT_FALSE(ev[0].diagnostics.at("extrapolated").get<bool>());
+  EXPECT_TRUE(ev[5].diagnostics.at("extrapolated").get<bool>());
+  const auto one = backend->evaluate({{"p", 0.2}, {"q", 0.3}});
+  EXPECT_DOUBLE_EQ(one.responses.at("r"), model.predict(Eigen::VectorXd(Eigen::Vector2d(0.2, 0.3))));
+  EXPECT_EQ(backend->evaluate({{"p", 0.2}}).status, fb::Status::failed);
+  // A missing file: invalid_argument naming it.
+  try {
+    fb::make_backend("model:" + (dir / "nope.json").string());
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("nope.json"), std::string::npos) << e.what();
+  }
+  fs::remove_all(dir);
+}
