@@ -168,6 +168,16 @@ std::string fmt(double v) {
 // ---------------------------------------------------------------------------------------------
 // Fitting
 
+std::optional<std::pair<Index, Index>> find_duplicate(const MatrixXd& X, const std::vector<doe::Variable>& variables,
+                                                      double tolerance) {
+  const MatrixXd U = doe::to_unit(X, variables);
+  // O(n^2 d): negligible next to the O(n^3) fit at DOE sizes.
+  for (Index i = 0; i < U.rows(); ++i)
+    for (Index j = i + 1; j < U.rows(); ++j)
+      if ((U.row(i) - U.row(j)).norm() <= tolerance) return std::make_pair(i, j);
+  return std::nullopt;
+}
+
 RbfModel fit_rbf(const MatrixXd& X, const VectorXd& y, const std::vector<doe::Variable>& variables,
                  const std::string& response, const RbfOptions& options, AccuracyReport* report) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -216,12 +226,10 @@ RbfModel fit_rbf(const MatrixXd& X, const VectorXd& y, const std::vector<doe::Va
   data.U = doe::to_unit(X, variables);
 
   // Duplicates make Phi singular (two equal rows): name them rather than return NaN weights.
-  for (Index i = 0; i < n; ++i)
-    for (Index j = i + 1; j < n; ++j)
-      if ((data.U.row(i) - data.U.row(j)).norm() <= options.duplicate_tolerance)
-        throw std::invalid_argument("points " + std::to_string(i + 1) + " and " + std::to_string(j + 1) +
-                                    " (1-based rows) coincide: an interpolating RBF needs distinct points; "
-                                    "remove or average the duplicates");
+  if (const auto dup = find_duplicate(X, variables, options.duplicate_tolerance))
+    throw std::invalid_argument("points " + std::to_string(dup->first + 1) + " and " + std::to_string(dup->second + 1) +
+                                " (1-based rows) coincide: an interpolating RBF needs distinct points; "
+                                "remove or average the duplicates");
 
   MatrixXd P(n, d + 1);
   P.col(0).setOnes();

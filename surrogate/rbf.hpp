@@ -26,6 +26,7 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "doe/design.hpp"
@@ -133,6 +134,12 @@ class RbfModel {
   double output_std_ = 1.0;
   Eigen::MatrixXd scaled_centres_;  // centres_ * diag(scales_), column-major for batch prediction
 };
+
+// The first pair of rows (0-based, i < j) of X (physical units) closer than `tolerance` in the unit
+// cube of the variables, if any: the check fit_rbf() makes, exposed so callers can name file lines.
+std::optional<std::pair<Eigen::Index, Eigen::Index>> find_duplicate(const Eigen::MatrixXd& X,
+                                                                    const std::vector<doe::Variable>& variables,
+                                                                    double tolerance = 1e-12);
 
 // Fits the model to the points X (n x d, physical units, one per row) and responses y.
 // Throws std::invalid_argument for: sizes that do not match, a non-finite value (naming row and

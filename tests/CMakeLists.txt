@@ -29,6 +29,7 @@ prestretch_cli_test(cli_doe cli_doe.sh)
 
 # --- surrogate ---
 prestretch_test(test_rbf SOURCES test_rbf.cpp LIBS prestretch::surrogate)
+prestretch_cli_test(cli_surrogate cli_surrogate.sh)
 
 # --- sensitivity, optimizer, backends ---
 prestretch_test(test_backends SOURCES test_backends.cpp LIBS prestretch::fe_backend)
