@@ -4,6 +4,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "fe_backend/fe/contact.hpp"
+
 namespace prestretch::fe {
 
 namespace {
@@ -209,6 +211,10 @@ Assembler::Assembler(const Problem& problem) : problem_(problem) {
       if (touches_carried[b])
         for (int cb = 0; cb < 3; ++cb)
           if (equation_[3 * b + cb] >= 0) col.push_back(equation_[3 * b + cb]);
+    // Contact with carried capsules and springs to carried anchors couple their nodes to θ.
+    for (int b : hinge_coupled_nodes(problem))
+      for (int cb = 0; cb < 3; ++cb)
+        if (equation_[3 * b + cb] >= 0) col.push_back(equation_[3 * b + cb]);
     col.push_back(theta_equation_);
   }
   for (int j = 0; j < num_equations_; ++j) {
@@ -444,13 +450,23 @@ bool Assembler::residual(const Eigen::VectorXd& z, const LoadValues& loads, Eige
   }
   if (!ok) return false;
   external_forces(loads, f_ext);
-  const Eigen::Matrix3Xd r = f_int - f_ext;
+  Eigen::Matrix3Xd r = f_int - f_ext;
+  // Rigid-body contact and anchor springs (fe/contact.hpp): their forces join f_int.
+  double interaction_moment = 0.0;
+  if (!problem_.contacts.empty() || !problem_.springs.empty()) {
+    std::vector<NodeInteraction> terms;
+    node_interactions(problem_, x, theta(z), false, carried_, terms);
+    for (const NodeInteraction& t : terms) {
+      r.col(t.node) += t.dx;
+      interaction_moment += t.dtheta;
+    }
+  }
   for (int a = 0; a < mesh.num_nodes(); ++a)
     for (int c = 0; c < 3; ++c) {
       const int q = equation_[3 * a + c];
       if (q >= 0) R[q] = r(c, a);
     }
-  double reaction = 0.0;
+  double reaction = interaction_moment;
   if (theta_equation_ >= 0) {
     const RigidHinge& h = *problem_.hinge;
     for (int a = 0; a < mesh.num_nodes(); ++a)
@@ -480,6 +496,21 @@ bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, Upper
   std::fill(K.values.begin(), K.values.end(), 0.0);
   int bad_e, bad_n;
   if (!element_loop(x, loads, f_int, &K, axis_n_, axis_c_, &bad_e, &bad_n)) return false;
+  if (!problem_.contacts.empty() || !problem_.springs.empty()) {
+    std::vector<NodeInteraction> terms;
+    node_interactions(problem_, x, theta(z), true, carried_, terms);
+    for (const NodeInteraction& t : terms) {
+      add_block(t.node, t.node, t.dxdx, x, K);
+      if (theta_equation_ < 0) continue;
+      for (int c = 0; c < 3; ++c) {
+        const int i = equation_[3 * t.node + c];
+        // Terms of fixed bodies have dxdθ = 0 and are not in the θ column of the pattern.
+        const int p = i >= 0 ? K.find(i, theta_equation_) : -1;
+        if (p >= 0) K.values[p] += t.dxdtheta[c];
+      }
+      K.values[K.find(theta_equation_, theta_equation_)] += t.dthetadtheta;
+    }
+  }
   if (theta_equation_ >= 0) {
     const int tt = K.find(theta_equation_, theta_equation_);
     if (loads.hinge_mode == HingeMode::angle) {

@@ -62,6 +62,26 @@ void validate(const Problem& problem) {
       throw std::invalid_argument("hinge: axis direction has zero length");
     if (!(h.mass >= 0.0)) throw std::invalid_argument("hinge: mass must be >= 0");
   }
+  for (const ContactCapsule& c : problem.contacts) {
+    const std::string where = "contact capsule '" + c.name + "'";
+    try {
+      mesh.node_set(c.node_set);
+    } catch (const std::exception& e) {
+      throw std::invalid_argument(where + ": " + e.what());
+    }
+    if (!(c.radius > 0.0) || !c.a.allFinite() || !c.b.allFinite())
+      throw std::invalid_argument(where + ": radius must be > 0 and the end points finite");
+    if (!(c.stiffness >= 0.0) || !std::isfinite(c.stiffness))
+      throw std::invalid_argument(where + ": stiffness must be >= 0");
+  }
+  for (const AnchorSpring& s : problem.springs) {
+    const std::string where = "spring '" + s.name + "'";
+    if (s.node < 0 || s.node >= mesh.num_nodes())
+      throw std::invalid_argument(where + ": node " + std::to_string(s.node) + " is not in the mesh");
+    if (!(s.stiffness >= 0.0) || !std::isfinite(s.stiffness) || !s.anchor.allFinite() ||
+        !std::isfinite(s.rest_length))
+      throw std::invalid_argument(where + ": stiffness must be >= 0 and the anchor finite");
+  }
   if (problem.steps.empty()) throw std::invalid_argument("problem has no load steps");
   for (std::size_t s = 0; s < problem.steps.size(); ++s) {
     const LoadStep& step = problem.steps[s];

@@ -53,6 +53,34 @@ struct RigidHinge {
   Eigen::Vector3d centre_of_mass = Eigen::Vector3d::Zero();     // reference position, mm
 };
 
+// Frictionless penalty contact of deformable nodes with a rigid capsule (the segment a-b swept by
+// a sphere of `radius`, reference position): energy ½ k (radius − d)² per candidate node at
+// distance d < radius from the segment (fe/contact.hpp). A capsule that moves with the hinge is
+// carried like the hinge's nodes, so its contact forces also load θ. Only free nodes (not carried,
+// not fully prescribed) of `node_set` take part; they are declared here so the sparsity pattern
+// holds their coupling to θ.
+struct ContactCapsule {
+  std::string name;
+  Eigen::Vector3d a = Eigen::Vector3d::Zero(), b = Eigen::Vector3d::Zero();   // mm
+  double radius = 0.0;                 // mm
+  bool moves_with_hinge = false;
+  std::string node_set;                // candidate nodes
+  double stiffness = 0.0;              // penalty k, N/mm per node
+};
+
+// A linear spring from node `node` to a rigid anchor point (reference position; carried by the
+// hinge when anchor_moves_with_hinge): energy ½ k (ℓ − ℓ0)², ℓ = |x − p|, ℓ0 the rest length
+// (negative: the reference distance). E.g. an elastic band of modulus E, cross-section A and
+// length L is k = E A / L shared by the nodes it holds.
+struct AnchorSpring {
+  std::string name;
+  int node = -1;
+  Eigen::Vector3d anchor = Eigen::Vector3d::Zero();   // mm
+  bool anchor_moves_with_hinge = false;
+  double stiffness = 0.0;              // N/mm
+  double rest_length = -1.0;           // mm
+};
+
 enum class HingeMode { moment, angle };
 
 // Every quantity a load step ramps. A State carries the values reached so far.
@@ -87,6 +115,8 @@ struct Problem {
   std::vector<DirichletCondition> dirichlet;
   std::vector<Traction> tractions;
   std::optional<RigidHinge> hinge;
+  std::vector<ContactCapsule> contacts;          // rigid-capsule penalty contact (fe/contact.hpp)
+  std::vector<AnchorSpring> springs;             // node-to-rigid-anchor springs (fe/contact.hpp)
   std::vector<LoadStep> steps;
 };
 
