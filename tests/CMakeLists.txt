@@ -49,6 +49,9 @@ prestretch_test(test_line_of_action SOURCES test_line_of_action.cpp LIBS prestre
 # --- elbow (line-of-action yardstick) ---
 prestretch_test(test_line_of_action SOURCES test_line_of_action.cpp LIBS prestretch::arm)
 
+# --- arm ---
+prestretch_test(test_arm_contact SOURCES test_arm_contact.cpp LIBS prestretch::fe)
+
 # --- study ---
 prestretch_test(test_study_file SOURCES test_study_file.cpp LIBS prestretch::study)
 prestretch_test(test_store SOURCES test_store.cpp LIBS prestretch::study SQLite::SQLite3)
