@@ -92,6 +92,37 @@ struct Scaled {
     cached_jac = need_jac;
   }
 
+  // Values at many unit points (rows); invalidates the one-point cache.
+  Eigen::MatrixXd eval_many(const Eigen::MatrixXd& U) {
+    const Eigen::Index nr = static_cast<Eigen::Index>(problem.responses.size());
+    Eigen::MatrixXd X(U.rows(), U.cols());
+    for (Eigen::Index i = 0; i < U.rows(); ++i) X.row(i) = to_x(U.row(i).transpose()).transpose();
+    Eigen::MatrixXd out;
+    if (problem.evaluate_many) {
+      out = problem.evaluate_many(X);
+      evaluations += U.rows();
+      if (out.rows() != U.rows() || out.cols() != nr)
+        throw std::runtime_error("optimize: evaluate_many returned a " + std::to_string(out.rows()) + " x " +
+                                 std::to_string(out.cols()) + " matrix, expected " + std::to_string(U.rows()) + " x " +
+                                 std::to_string(nr));
+    } else {
+      out.resize(U.rows(), nr);
+      Eigen::VectorXd v(nr);
+      for (Eigen::Index i = 0; i < U.rows(); ++i) {
+        problem.evaluate(X.row(i).transpose(), v, nullptr);
+        ++evaluations;
+        if (v.size() != nr) throw std::runtime_error("optimize: the model returned the wrong number of responses");
+        out.row(i) = v.transpose();
+      }
+    }
+    cached_u.resize(0);
+    return out;
+  }
+  void set_values(const Eigen::VectorXd& v) {
+    values = v;
+    cached_u.resize(0);
+  }
+
   double smooth(Eigen::VectorXd* grad_u) const {  // G = Σ w (r − t)²
     double g = 0.0;
     if (grad_u) grad_u->setZero(width.size());
@@ -298,8 +329,9 @@ OptimizeSummary optimize(const Problem& problem, const std::vector<Target>& targ
   const int nc = std::max({o.candidate_samples > 0 ? o.candidate_samples : std::max(256, 64 * d), o.starts});
   const Eigen::MatrixXd cand = doe::sobol_sequence(nc, d, true, o.seed);
   std::vector<double> cand_f(nc), cand_v(nc);
+  const Eigen::MatrixXd cand_values = s.eval_many(cand);
   for (int i = 0; i < nc; ++i) {
-    s.eval(cand.row(i).transpose(), false);
+    s.set_values(cand_values.row(i).transpose());
     cand_f[i] = s.F();
     cand_v[i] = s.violation();
   }
@@ -406,10 +438,10 @@ OptimizeSummary optimize(const Problem& problem, const std::vector<Target>& targ
   if (o.near_optimal_samples > 0) {
     const Eigen::MatrixXd U = doe::sobol_sequence(o.near_optimal_samples, d, true, o.seed + 0x9E3779B97F4A7C15ULL);
     std::vector<Eigen::VectorXd> kept;
+    const Eigen::MatrixXd values = s.eval_many(U);
     for (Eigen::Index i = 0; i < U.rows(); ++i) {
-      const Eigen::VectorXd u = U.row(i).transpose();
-      s.eval(u, false);
-      if (s.F() < o.tolerance && s.violation() <= 0.0) kept.push_back(s.to_x(u));
+      s.set_values(values.row(i).transpose());
+      if (s.F() < o.tolerance && s.violation() <= 0.0) kept.push_back(s.to_x(U.row(i).transpose()));
     }
     no.count = static_cast<int>(kept.size());
     no.points.resize(no.count, d);

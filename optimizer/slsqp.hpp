@@ -56,6 +56,9 @@ struct Problem {
   // values: one per response; jacobian (when not null): responses x variables, d r_k / d x_j in
   // physical units. Must not throw for points inside the box.
   std::function<void(const Eigen::VectorXd& x, Eigen::VectorXd& values, Eigen::MatrixXd* jacobian)> evaluate;
+  // Optional: values at many points at once (n x d physical -> n x responses), used for the candidate
+  // and near-optimal samples (one batch run of an external program instead of one run per point).
+  std::function<Eigen::MatrixXd(const Eigen::MatrixXd& points)> evaluate_many;
 };
 
 struct OptimizeOptions {

@@ -35,6 +35,8 @@ prestretch_cli_test(cli_surrogate cli_surrogate.sh)
 prestretch_test(test_backends SOURCES test_backends.cpp LIBS prestretch::fe_backend)
 prestretch_test(test_sobol SOURCES test_sobol.cpp LIBS prestretch::sensitivity prestretch::fe_backend)
 prestretch_test(test_optimizer SOURCES test_optimizer.cpp LIBS prestretch::optimizer)
+prestretch_cli_test(cli_sobol cli_sobol.sh)
+prestretch_cli_test(cli_optimize cli_optimize.sh)
 
 # --- fe core ---
 prestretch_test(test_fe_solver SOURCES test_fe_solver.cpp LIBS prestretch::fe)
