@@ -1,1 +1,4 @@
 # Small, focused example programs.
+add_executable(prestretch_example_ishigami ishigami/main.cpp)
+target_link_libraries(prestretch_example_ishigami PRIVATE prestretch::doe prestretch::surrogate prestretch::sensitivity
+                      prestretch::optimizer prestretch::fe_backend)
