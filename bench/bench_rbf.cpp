@@ -1,20 +1,22 @@
 // Friedman #1 benchmark of the multiquadric RBF (issue 2 targets):
 //   f(x) = 10 sin(pi x1 x2) + 20 (x3 - 0.5)^2 + 10 x4 + 5 x5 on [0,1]^5 (Friedman 1991),
-//   150 design points, R^2 on 20,000 uniform test points, fit time including tuning, time of
+//   150 maximin-LHS design points (doe::generate, seeds 1..5), R^2 on 20,000 uniform test points, fit time including tuning, time of
 //   1e6 predictions on one core; isotropic and anisotropic.
 // Targets: R^2 >= 0.9995 (scipy RBFInterpolator multiquadric at its best epsilon: 0.9993; a GP
 // with ARD: 0.99999), fit <= 1 s, 1e6 predictions <= 1 s.
+// Modes: isotropic; anisotropic; anisotropic with max_rounding 1e-6 (lets the tuning go closer to
+// the flat limit at the price of ~1e-6 std rounding in predictions; the default is 1e-10).
 // Usage: bench_rbf [points=150] [design seeds=5]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <numeric>
 #include <random>
 #include <vector>
 
 #include "doe/design.hpp"
+#include "doe/sampling.hpp"
 #include "surrogate/rbf.hpp"
 
 using namespace prestretch;
@@ -36,21 +38,6 @@ VectorXd evaluate(const MatrixXd& X) {
     y[i] = friedman(x);
   }
   return y;
-}
-
-// Plain Latin hypercube (McKay et al. 1979), seeded. Used until the maximin LHS of doe/sampling
-// is committed; a maximin design only helps the RBF.
-MatrixXd latin_hypercube(int n, int d, std::uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  MatrixXd X(n, d);
-  std::vector<int> perm(static_cast<std::size_t>(n));
-  for (int j = 0; j < d; ++j) {
-    std::iota(perm.begin(), perm.end(), 0);
-    std::shuffle(perm.begin(), perm.end(), rng);
-    for (int i = 0; i < n; ++i) X(i, j) = (perm[static_cast<std::size_t>(i)] + u(rng)) / n;
-  }
-  return X;
 }
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {
@@ -77,17 +64,32 @@ int main(int argc, char** argv) {
   for (Eigen::Index i = 0; i < Xp.rows(); ++i)
     for (int j = 0; j < 5; ++j) Xp(i, j) = u(rng);
 
-  std::printf("Friedman #1, %d plain-LHS points in [0,1]^5, R2 on 20000 uniform test points\n", points);
+  std::vector<MatrixXd> designs;
+  double design_seconds = 0.0;
+  for (int seed = 1; seed <= seeds; ++seed) {
+    doe::Options doe_options;
+    doe_options.method = doe::Method::maximin_lhs;
+    doe_options.points = points;
+    doe_options.seed = static_cast<std::uint64_t>(seed);
+    const auto t0 = std::chrono::steady_clock::now();
+    designs.push_back(doe::generate(5, doe_options));
+    design_seconds += seconds_since(t0);
+  }
+  std::printf("Friedman #1, %d maximin-LHS points in [0,1]^5 (%.2f s per design, not in the fit time), "
+              "R2 on 20000 uniform test points\n", points, design_seconds / seeds);
   std::printf("%-12s %5s %10s %10s %9s %9s %6s %9s  %s\n", "mode", "seed", "R2_test", "LOO_R2", "fit_s",
               "1e6pred_s", "evals", "shape", "scales");
-  for (bool aniso : {false, true}) {
+  for (int mode = 0; mode < 3; ++mode) {
+    const bool aniso = mode > 0;
+    const char* label = mode == 0 ? "isotropic" : mode == 1 ? "anisotropic" : "aniso-1e-6";
     std::vector<double> r2s, fits;
     double predict_seconds = 0.0;
     for (int seed = 1; seed <= seeds; ++seed) {
-      const MatrixXd X = latin_hypercube(points, 5, static_cast<std::uint64_t>(seed));
+      const MatrixXd& X = designs[static_cast<std::size_t>(seed - 1)];
       const VectorXd y = evaluate(X);
       surrogate::RbfOptions options;
       options.anisotropic = aniso;
+      if (mode == 2) options.max_rounding = 1e-6;
       surrogate::AccuracyReport report;
       auto t0 = std::chrono::steady_clock::now();
       const auto model = surrogate::fit_rbf(X, y, vars, "f", options, &report);
@@ -101,7 +103,7 @@ int main(int argc, char** argv) {
       }
       r2s.push_back(r2);
       fits.push_back(fit);
-      std::printf("%-12s %5d %10.6f %10.6f %9.3f %9s %6d %9.4g  [", aniso ? "anisotropic" : "isotropic", seed, r2,
+      std::printf("%-12s %5d %10.6f %10.6f %9.3f %9s %6d %9.4g  [", label, seed, r2,
                   report.loo_r2, fit, seed == 1 ? std::to_string(predict_seconds).substr(0, 6).c_str() : "-",
                   report.evaluations, report.shape);
       for (std::size_t j = 0; j < report.scales.size(); ++j) std::printf("%s%.3g", j ? " " : "", report.scales[j]);
@@ -110,7 +112,7 @@ int main(int argc, char** argv) {
     std::sort(r2s.begin(), r2s.end());
     std::sort(fits.begin(), fits.end());
     std::printf("%-12s median R2 %.6f (min %.6f), median fit %.3f s (max %.3f s), 1e6 predictions %.3f s\n",
-                aniso ? "anisotropic" : "isotropic", r2s[r2s.size() / 2], r2s.front(), fits[fits.size() / 2],
+                label, r2s[r2s.size() / 2], r2s.front(), fits[fits.size() / 2],
                 fits.back(), predict_seconds);
   }
   std::printf("targets: R2 >= 0.9995 (scipy multiquadric best epsilon 0.9993, GP-ARD 0.99999), "

@@ -52,6 +52,7 @@ struct FitArgs {
   std::string smoothing = "off";
   std::string criterion = "loo";
   double shape = 0.0;
+  double max_rounding = 1e-10;
   std::string out;
   bool verbose = false;
 };
@@ -108,6 +109,9 @@ void run_fit(const FitArgs& a, bool shape_given) {
   surrogate::RbfOptions options;
   options.anisotropic = a.anisotropic;
   if (shape_given) options.shape = a.shape;
+  if (!(a.max_rounding > 0.0 && a.max_rounding < 1.0))
+    throw std::invalid_argument("--max-rounding must be in (0, 1), got " + std::to_string(a.max_rounding));
+  options.max_rounding = a.max_rounding;
   if (a.smoothing == "off") {
     options.smoothing = surrogate::Smoothing::off;
   } else if (a.smoothing == "auto") {
@@ -223,6 +227,11 @@ void register_surrogate(CLI::App& app) {
   f->add_option("--criterion", fit->criterion, "loo (Rippa's leave-one-out) or gcv (generalised cross-validation)")
       ->capture_default_str();
   f->add_option("--shape", fit->shape, "Fix the shape parameter c (unit-cube units) instead of tuning it");
+  f->add_option("--max-rounding", fit->max_rounding,
+                "Tuning keeps the rounding error of predictions below this (normalised-output units, i.e.\n"
+                "times the response's std). Larger values let the shape approach the flat limit: more accurate\n"
+                "on smooth responses (Friedman #1: R2 0.99995 -> 0.999998 at 1e-6), noisier gradients")
+      ->capture_default_str();
   f->add_option("--out", fit->out, "Model file to write (JSON, atomic)")->required();
   f->add_flag("-v,--verbose", fit->verbose, "Print a readable report on stderr");
   f->callback([fit, f] { run_fit(*fit, f->count("--shape") > 0); });
