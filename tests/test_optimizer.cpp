@@ -186,3 +186,24 @@ TEST(Optimizer, BadInputNamesTheProblem) {
   r.evaluate = [](const Eigen::VectorXd&, Eigen::VectorXd&, Eigen::MatrixXd*) { throw std::runtime_error("boom"); };
   EXPECT_THROW(po::optimize(r, {{"y", 0.5}}, {}, o), std::runtime_error);
 }
+
+TEST(Optimizer, BatchEvaluatorGivesTheSameResult) {
+  // evaluate_many (used for the candidate and near-optimal samples) must agree with evaluate.
+  Eigen::MatrixXd M(1, 2);
+  M << 1, 1;
+  auto p = linear({{"x1", 0, 1}, {"x2", 0, 1}}, {"r"}, M, Eigen::VectorXd::Zero(1));
+  po::OptimizeOptions o;
+  o.near_optimal_samples = 4096;
+  o.tolerance = 1e-2;
+  auto j1 = po::optimize(p, {{"r", 1.0}}, {}, o).to_json();
+  int batches = 0;
+  p.evaluate_many = [M, &batches](const Eigen::MatrixXd& X) {
+    ++batches;
+    return Eigen::MatrixXd(X * M.transpose());
+  };
+  auto j2 = po::optimize(p, {{"r", 1.0}}, {}, o).to_json();
+  EXPECT_EQ(batches, 2);  // candidates + near-optimal sample
+  j1.erase("seconds");
+  j2.erase("seconds");
+  EXPECT_EQ(j1.dump(), j2.dump());
+}

@@ -198,3 +198,18 @@ TEST(Sobol, BadInput) {
   EXPECT_TRUE(std::isnan(r.first[0]));
   EXPECT_FALSE(r.warnings.empty());
 }
+
+TEST(Sobol, FriedmanMatchesQuadratureReference) {
+  // Friedman #1: additive in x3..x5 (S = T there) with the x1-x2 interaction; reference from
+  // Gauss-Legendre quadrature of the closed-form conditional means (fe_backend/analytic.cpp).
+  fb::AnalyticBackend b(fb::parse_analytic_spec("friedman"));
+  const auto ref = fb::friedman_indices();
+  ps::SobolOptions o;
+  o.evaluations = 7 * 4096;
+  o.seed = 4;
+  const auto r = ps::sobol_indices(on_unit_cube(b), names(5), o);
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_NEAR(r.first[i], ref.first[i], 0.01) << i;
+    EXPECT_NEAR(r.total[i], ref.total[i], 0.01) << i;
+  }
+}
