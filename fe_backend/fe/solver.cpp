@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <sstream>
 #include <stdexcept>
 
@@ -154,6 +155,7 @@ class NewtonSolver {
     KINSetErrHandlerFn(kmem_, error_handler, &ctx_);
     KINSetLinearSolver(kmem_, LS_, A_);
     KINSetJacFn(kmem_, jacobian_function);
+    if (std::getenv("PRESTRETCH_KINSOL_DEBUG")) KINSetPrintLevel(kmem_, 2);
     KINSetMaxSetupCalls(kmem_, 1);   // full Newton: a new tangent every iteration
     KINSetNumMaxIters(kmem_, options.max_newton_iterations);
     KINSetScaledStepTol(kmem_, options.step_tolerance);
@@ -180,7 +182,7 @@ class NewtonSolver {
 
   // Solves R(z; loads) = 0 from z. Fills the record; returns true when converged.
   bool solve(Eigen::VectorXd& z, const LoadValues& loads, IncrementRecord& record,
-             ResidualDetails& details) {
+             ResidualDetails& details, bool line_search) {
     ctx_.loads = loads;
     ctx_.residual_norms.clear();
     ctx_.error.clear();
@@ -206,7 +208,7 @@ class NewtonSolver {
     N_VConst(1.0 / ref, fscale_);
     KINSetFuncNormTol(kmem_, target / ref);
     Eigen::Map<Eigen::VectorXd>(N_VGetArrayPointer_Serial(u_), n_) = z;
-    const int flag = KINSol(kmem_, u_, KIN_LINESEARCH, uscale_, fscale_);
+    const int flag = KINSol(kmem_, u_, line_search ? KIN_LINESEARCH : KIN_NONE, uscale_, fscale_);
     long iterations = 0;
     KINGetNumNonlinSolvIters(kmem_, &iterations);
     record.newton_iterations = static_cast<int>(iterations);
@@ -222,7 +224,11 @@ class NewtonSolver {
         record.residual_norms.push_back(r);
         // KIN_STEP_LT_STPTOL only means the step stalled: accept it when the residual is small.
         ok = r <= (flag == KIN_STEP_LT_STPTOL ? 10.0 : 1.0) * target * (1.0 + 1e-12);
-        if (!ok) record.message = "Newton stalled at ||R|| = " + std::to_string(r) + " N";
+        if (!ok) {
+          std::ostringstream msg;
+          msg << "Newton stopped at ||R|| = " << r << " N > tolerance " << target << " N";
+          record.message = msg.str();
+        }
       }
     } else {
       record.message = std::string(KINGetReturnFlagName(flag)) +
@@ -385,18 +391,43 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
     start.hinge_mode = target.hinge_mode;
 
     double fraction = 0.0;
+    Eigen::VectorXd z_previous;   // configuration before the last converged increment
+    bool have_previous = false;
+    double previous_increment = 0.0;
     double increment = std::min(1.0 / step.increments, options.max_increment);
     out.converged = true;
     while (fraction < 1.0 - 1e-12) {
       const double next = std::min(1.0, fraction + increment);
       const LoadValues loads = interpolate(start, target, next);
-      Eigen::VectorXd z = assembler.unknowns(state.displacement, state.hinge_angle);
+      const Eigen::VectorXd z_last = assembler.unknowns(state.displacement, state.hinge_angle);
+      Eigen::VectorXd z = z_last;
       if (assembler.theta_equation() >= 0 && loads.hinge_mode == HingeMode::angle)
         z[assembler.theta_equation()] = loads.hinge_angle;
+      if (options.extrapolate && have_previous && previous_increment > 0.0) {
+        Eigen::VectorXd guess = z + (next - fraction) / previous_increment * (z_last - z_previous);
+        if (assembler.theta_equation() >= 0 && loads.hinge_mode == HingeMode::angle)
+          guess[assembler.theta_equation()] = loads.hinge_angle;
+        Eigen::VectorXd R_guess;
+        const auto t0 = Clock::now();
+        if (assembler.residual(guess, loads, R_guess)) z = guess;   // else: not extrapolated
+        ctx.assembly_seconds += seconds_since(t0);
+      }
       IncrementRecord record;
       record.load_fraction = next;
       ResidualDetails details;
-      const bool ok = newton.solve(z, loads, record, details);
+      const Eigen::VectorXd z_start = z;
+      bool ok = newton.solve(z, loads, record, details, options.line_search);
+      if (!ok && options.retry_other_strategy) {
+        IncrementRecord retry;
+        retry.load_fraction = next;
+        z = z_start;
+        ok = newton.solve(z, loads, retry, details, !options.line_search);
+        retry.newton_iterations += record.newton_iterations;
+        if (!ok) retry.message = record.message + "; retried with " +
+                                 (options.line_search ? "full Newton" : "line search") + ": " +
+                                 retry.message;
+        record = retry;
+      }
       out.newton_iterations += record.newton_iterations;
       if (options.verbose)
         std::fprintf(stderr, "  %s: load %.4f, %d Newton iterations, %s %s\n", out.name.c_str(),
@@ -404,6 +435,9 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
                      record.message.c_str());
       out.history.push_back(record);
       if (ok) {
+        z_previous = z_last;
+        have_previous = true;
+        previous_increment = next - fraction;
         fraction = next;
         ++out.increments;
         Eigen::Matrix3Xd x;

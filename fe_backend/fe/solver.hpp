@@ -1,6 +1,7 @@
 #pragma once
 // Quasi-static load-stepping solver: each step ramps its targets linearly in adaptive increments;
-// each increment is solved by SUNDIALS KINSOL (Newton with line search, Jacobian every iteration)
+// each increment is solved by SUNDIALS KINSOL (Newton, Jacobian every iteration, full steps with
+// a line-search retry)
 // with a CHOLMOD supernodal Cholesky linear solver (LDLᵀ / LU fallback when the tangent is not
 // positive definite).
 #include <Eigen/Dense>
@@ -33,6 +34,17 @@ struct SolverOptions {
   double absolute_residual_tolerance = 1e-10;   // N
   double step_tolerance = 1e-12;                // scaled Newton step (relative to model size)
   int max_newton_iterations = 25;
+  // KINSOL globalization: full Newton steps (KIN_NONE) or backtracking line search on ||F||
+  // (KIN_LINESEARCH). Nearly incompressible tissue (k/μ ≈ 470) makes the residual after a linear
+  // step larger than before it (second-order volumetric error k ε² against μ ε), so the residual
+  // line search backtracks needlessly and crawls (13 iterations against 5 for full Newton on the
+  // test bar, see docs/fe.md). Full Newton is the default; a failed increment is retried once with
+  // the other strategy before it is cut back.
+  bool line_search = false;
+  bool retry_other_strategy = true;
+  // Predict each increment by linear extrapolation of the last two converged increments of the
+  // step (the secant predictor), instead of starting from the last converged configuration.
+  bool extrapolate = true;
   // Adaptive increments, as fractions of a step.
   double min_increment = 1e-4;
   double max_increment = 1.0;

@@ -1,0 +1,377 @@
+// FE core assembly and solver: tangent against finite differences of the residual (averaged
+// nodal volume term and rigid hinge included), patch test, rigid rotation, hinge lever against a
+// hand calculation and against global moment balance, quadratic convergence of Newton, and a
+// clean failure report for an impossible load.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "fe_backend/fe/assembly.hpp"
+#include "fe_backend/fe/solver.hpp"
+
+using namespace prestretch::fe;
+
+namespace {
+
+RegionSetup solid_region(const std::string& name = "solid") {
+  RegionSetup r;
+  r.name = name;
+  r.material = MaterialParameters::muscle();
+  r.fibre = Eigen::Vector3d(1.0, 0.3, 0.2);
+  return r;
+}
+
+// Moves interior nodes of a box mesh randomly so no element is a regular one.
+void distort_interior(Mesh& mesh, double amount, unsigned seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(-amount, amount);
+  const Eigen::Vector3d lo = mesh.nodes.rowwise().minCoeff(), hi = mesh.nodes.rowwise().maxCoeff();
+  for (int a = 0; a < mesh.num_nodes(); ++a) {
+    bool boundary = false;
+    for (int c = 0; c < 3; ++c)
+      boundary = boundary || std::abs(mesh.nodes(c, a) - lo[c]) < 1e-12 ||
+                 std::abs(mesh.nodes(c, a) - hi[c]) < 1e-12;
+    if (!boundary)
+      for (int c = 0; c < 3; ++c) mesh.nodes(c, a) += u(rng);
+  }
+}
+
+// Central finite differences of the residual, column by column.
+Eigen::MatrixXd fd_tangent(const Assembler& as, const Eigen::VectorXd& z, const LoadValues& loads,
+                           double h) {
+  const int n = as.num_equations();
+  Eigen::MatrixXd K(n, n);
+  Eigen::VectorXd Rp, Rm;
+  for (int j = 0; j < n; ++j) {
+    Eigen::VectorXd zp = z, zm = z;
+    zp[j] += h;
+    zm[j] -= h;
+    EXPECT_TRUE(as.residual(zp, loads, Rp));
+    EXPECT_TRUE(as.residual(zm, loads, Rm));
+    K.col(j) = (Rp - Rm) / (2 * h);
+  }
+  return K;
+}
+
+Problem hinged_bar_problem() {
+  Problem p;
+  p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(20, 4, 4), 4, 2, 2);
+  distort_interior(p.mesh, 0.3, 7);
+  RegionSetup r = solid_region();
+  r.density = 1e-3;   // heavy, so that gravity terms are visible in the tangent
+  p.regions = {r};
+  DirichletCondition fix;
+  fix.node_set = "xmin";
+  fix.displacement = Eigen::Vector3d(0.3, -0.2, 0.1);
+  p.dirichlet = {fix};
+  RigidHinge h;
+  h.node_set = "xmax";
+  h.axis_point = Eigen::Vector3d(22, -3, 2);
+  h.axis_direction = Eigen::Vector3d(0.1, 0.2, 1.0);
+  h.mass = 1e-3;
+  h.centre_of_mass = Eigen::Vector3d(40, 0, 2);
+  p.hinge = h;
+  p.steps.push_back(LoadStep{});
+  return p;
+}
+
+LoadValues active_loads(const Problem& p, HingeMode mode) {
+  LoadValues loads;
+  loads.fibre.assign(p.mesh.region_names.size(), FibreLoad{0.15, 0.6});
+  loads.gravity = Eigen::Vector3d(0, -9810, 300);
+  loads.displacement_scale = 1.0;
+  loads.hinge_mode = mode;
+  loads.hinge_moment = 50.0;
+  loads.hinge_angle = 0.1;
+  return loads;
+}
+
+}  // namespace
+
+TEST(FeAssembly, TangentMatchesFiniteDifferencesWithHingeAndNodalVolumes) {
+  const Problem p = hinged_bar_problem();
+  const Assembler as(p);
+  ASSERT_GT(as.theta_equation(), 0);
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-0.15, 0.15);
+  Eigen::VectorXd z(as.num_equations());
+  for (int i = 0; i < z.size(); ++i) z[i] = u(rng);
+  z[as.theta_equation()] = 0.12;
+  const LoadValues loads = active_loads(p, HingeMode::moment);
+
+  UpperMatrix K = as.pattern();
+  ASSERT_TRUE(as.tangent(z, loads, K));
+  const Eigen::MatrixXd Ka = K.dense();
+  const Eigen::MatrixXd Kfd = fd_tangent(as, z, loads, 1e-6);
+  const double scale = Kfd.cwiseAbs().maxCoeff();
+  EXPECT_LT((Ka - Kfd).cwiseAbs().maxCoeff(), 1e-6 * scale);
+  // The θ row/column specifically (chain rule incl. d²x/dθ² and the hinge weight).
+  const int t = as.theta_equation();
+  EXPECT_LT((Ka.col(t) - Kfd.col(t)).cwiseAbs().maxCoeff(),
+            1e-6 * std::max(1.0, Kfd.col(t).cwiseAbs().maxCoeff()));
+  // Every non-zero of the FD tangent lies in the stored pattern (the 2-ring stencil).
+  for (int j = 0; j < Kfd.cols(); ++j)
+    for (int i = 0; i <= j; ++i)
+      if (std::abs(Kfd(i, j)) > 1e-7 * scale) EXPECT_GE(K.find(i, j), 0) << i << "," << j;
+}
+
+TEST(FeAssembly, TangentMatchesFiniteDifferencesInAngleMode) {
+  const Problem p = hinged_bar_problem();
+  const Assembler as(p);
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-0.1, 0.1);
+  Eigen::VectorXd z(as.num_equations());
+  for (int i = 0; i < z.size(); ++i) z[i] = u(rng);
+  const LoadValues loads = active_loads(p, HingeMode::angle);
+  z[as.theta_equation()] = loads.hinge_angle;
+  UpperMatrix K = as.pattern();
+  ASSERT_TRUE(as.tangent(z, loads, K));
+  const Eigen::MatrixXd Ka = K.dense();
+  const Eigen::MatrixXd Kfd = fd_tangent(as, z, loads, 1e-6);
+  const int t = as.theta_equation();
+  // Free block identical; θ decoupled (its residual is identically zero in angle mode).
+  const int n = t;
+  EXPECT_LT((Ka.topLeftCorner(n, n) - Kfd.topLeftCorner(n, n)).cwiseAbs().maxCoeff(),
+            1e-6 * Kfd.cwiseAbs().maxCoeff());
+  EXPECT_EQ(Ka.col(t).head(n).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_GT(Ka(t, t), 0.0);
+}
+
+TEST(FeAssembly, RigidRotationGivesZeroResidual) {
+  Problem p;
+  p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(10, 6, 5), 3, 2, 2);
+  distort_interior(p.mesh, 0.4, 11);
+  p.regions = {solid_region()};
+  p.steps.push_back(LoadStep{});
+  const Assembler as(p);
+  const Eigen::Matrix3d R = rotation(Eigen::Vector3d(1, 2, 3).normalized(), 0.9);
+  const Eigen::Vector3d shift(3, -1, 2);
+  Eigen::Matrix3Xd u = p.mesh.nodes;
+  for (int a = 0; a < p.mesh.num_nodes(); ++a)
+    u.col(a) = R * p.mesh.nodes.col(a) + shift - p.mesh.nodes.col(a);
+  LoadValues loads;
+  loads.fibre.assign(1, FibreLoad{0.0, 0.0});
+  Eigen::VectorXd Rv;
+  ASSERT_TRUE(as.residual(as.unknowns(u, 0.0), loads, Rv));
+  // Compare with the internal force of a 1% stretch of the same mesh: a rotation gives nothing.
+  Eigen::Matrix3Xd u2 = 0.01 * p.mesh.nodes;
+  Eigen::VectorXd R2;
+  ASSERT_TRUE(as.residual(as.unknowns(u2, 0.0), loads, R2));
+  EXPECT_LT(Rv.cwiseAbs().maxCoeff(), 1e-12 * R2.cwiseAbs().maxCoeff());
+}
+
+// Linear displacement on the boundary of a distorted box -> the solver finds the homogeneous
+// deformation inside: F equals the prescribed gradient in every element.
+TEST(FeSolver, PatchTestHomogeneousDeformation) {
+  Problem p;
+  p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(8, 6, 5), 4, 3, 3);
+  distort_interior(p.mesh, 0.35, 21);
+  RegionSetup r = solid_region();
+  p.regions = {r};
+  Eigen::Matrix3d Fp;
+  Fp << 1.08, 0.05, -0.02, 0.03, 0.97, 0.04, -0.01, 0.02, 0.99;
+  // Every boundary node gets its own node set with u = (F − I) X.
+  const Eigen::Vector3d lo = p.mesh.nodes.rowwise().minCoeff(), hi = p.mesh.nodes.rowwise().maxCoeff();
+  for (int a = 0; a < p.mesh.num_nodes(); ++a) {
+    const Eigen::Vector3d X = p.mesh.nodes.col(a);
+    if (((X - lo).cwiseAbs().minCoeff() < 1e-12) || ((X - hi).cwiseAbs().minCoeff() < 1e-12)) {
+      const std::string name = "b" + std::to_string(a);
+      p.mesh.node_sets[name] = {a};
+      DirichletCondition d;
+      d.node_set = name;
+      d.displacement = (Fp - Eigen::Matrix3d::Identity()) * X;
+      p.dirichlet.push_back(d);
+    }
+  }
+  LoadStep step;
+  step.displacement_scale = 1.0;
+  step.fibre["solid"] = FibreLoad{0.1, 0.5};
+  step.increments = 2;
+  p.steps = {step};
+  SolverOptions options;
+  options.residual_tolerance = 1e-12;
+  State state;
+  const SolveSummary summary = solve(p, options, &state);
+  ASSERT_TRUE(summary.converged) << summary.report();
+  const Assembler as(p);
+  double worst = 0.0;
+  for (int e = 0; e < p.mesh.num_tets(); ++e) {
+    Eigen::Matrix3d F = Eigen::Matrix3d::Zero();
+    for (int i = 0; i < 4; ++i) {
+      const int a = p.mesh.tets[e][i];
+      F += (p.mesh.nodes.col(a) + state.displacement.col(a)) * as.shape_gradients(e).row(i);
+    }
+    worst = std::max(worst, (F - Fp).cwiseAbs().maxCoeff());
+  }
+  EXPECT_LT(worst, 1e-10);
+}
+
+// A rigid lever (every node carried) loaded by a dead end force P downwards: the moment that
+// holds it at θ is M = P L cos θ (hand calculation), and with M applied the hinge settles at
+// θ = acos(M / (P L)).
+TEST(FeSolver, RigidLeverMomentMatchesHandCalculation) {
+  Problem p;
+  const double L = 50.0, h = 4.0, P = 2.0;
+  p.mesh = box_mesh(Eigen::Vector3d(0, -h / 2, -h / 2), Eigen::Vector3d(L, h / 2, h / 2), 5, 1, 1);
+  p.regions = {solid_region()};
+  std::vector<int> all(p.mesh.num_nodes());
+  for (int a = 0; a < p.mesh.num_nodes(); ++a) all[a] = a;
+  p.mesh.node_sets["all"] = all;
+  RigidHinge hinge;
+  hinge.node_set = "all";
+  hinge.axis_point = Eigen::Vector3d::Zero();
+  hinge.axis_direction = Eigen::Vector3d::UnitZ();
+  p.hinge = hinge;
+  Traction t;
+  t.face_set = "xmax";
+  t.traction = Eigen::Vector3d(0, -P / (h * h), 0);
+  p.tractions = {t};
+  const double theta = 0.5;
+  LoadStep hold;
+  hold.traction_scale = 1.0;
+  hold.hinge_angle = theta;
+  hold.increments = 1;
+  p.steps = {hold};
+  const SolveSummary s1 = solve(p, SolverOptions{});
+  ASSERT_TRUE(s1.converged) << s1.report();
+  EXPECT_NEAR(s1.steps[0].hinge_moment, P * L * std::cos(theta), 1e-9 * P * L);
+
+  // Then switch to moment mode: the moment ramps from the holding moment to M. The tangent
+  // dR/dθ = −P L sin θ is negative here, so this also exercises the indefinite fallback.
+  const double M = 0.6 * P * L;
+  LoadStep apply;
+  apply.hinge_moment = M;
+  apply.increments = 2;
+  p.steps = {hold, apply};
+  SolverOptions options;
+  options.residual_tolerance = 1e-12;
+  const SolveSummary s2 = solve(p, options);
+  ASSERT_TRUE(s2.converged) << s2.report();
+  EXPECT_NEAR(s2.steps[1].hinge_angle, std::acos(0.6), 1e-9);
+  EXPECT_NEAR(s2.steps[1].hinge_moment, M, 1e-12 * M);
+  EXPECT_GT(s2.steps[1].fallback_factorizations, 0);
+}
+
+// A deformable bar fixed at one end whose other end is carried by the hinge (a muscle inserting
+// on a lever). With a moment applied, the whole assembly must be in moment equilibrium about the
+// axis: M + Σ_fixed ((x_a − c) × r_a) · n = 0, r_a the support reactions; and the moment must be
+// carried by the bar's axial force times its lever arm (the small-rotation hand estimate).
+TEST(FeSolver, HingeMomentBalancesSupportReactions) {
+  Problem p;
+  p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(40, 4, 4), 8, 2, 2);
+  RegionSetup r = solid_region();
+  r.fibre = Eigen::Vector3d::UnitX();
+  r.material = MaterialParameters::tendon();
+  p.regions = {r};
+  DirichletCondition fix;
+  fix.node_set = "xmin";
+  p.dirichlet = {fix};
+  RigidHinge hinge;
+  hinge.node_set = "xmax";
+  hinge.axis_point = Eigen::Vector3d(40, 2 + 15.0, 2);   // 15 mm lever arm above the bar axis
+  hinge.axis_direction = Eigen::Vector3d::UnitZ();
+  p.hinge = hinge;
+  LoadStep step;
+  step.hinge_moment = 30.0;   // N·mm; θ > 0 moves the insertion along +x: stretches the bar
+  step.increments = 2;
+  p.steps = {step};
+  State state;
+  const SolveSummary s = solve(p, SolverOptions{}, &state);
+  ASSERT_TRUE(s.converged) << s.report();
+  const Eigen::Vector3d reaction = s.steps[0].reaction_force.at("xmin");
+  // Moment of the support reactions about the axis.
+  const Assembler as(p);
+  double support_moment = 0.0;
+  Eigen::VectorXd z = as.unknowns(state.displacement, state.hinge_angle), R;
+  LoadValues loads = state.loads;
+  ResidualDetails details;
+  ASSERT_TRUE(as.residual(z, loads, R, &details));
+  for (int a : p.mesh.node_set("xmin")) {
+    const Eigen::Vector3d x = p.mesh.nodes.col(a) + state.displacement.col(a);
+    support_moment += (x - hinge.axis_point).cross(details.nodal_residual.col(a)).z();
+  }
+  EXPECT_NEAR(30.0 + support_moment, 0.0, 1e-6 * 30.0);
+  // Lever: the bar pulls along −x with |F| ≈ M / 15 mm (small rotation, bar axis 15 mm below).
+  EXPECT_NEAR(-reaction.x(), 30.0 / 15.0, 0.05 * 2.0);
+  EXPECT_LT(std::abs(state.hinge_angle), 0.1);
+}
+
+TEST(FeSolver, NewtonConvergesQuadratically) {
+  Problem p;
+  p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(20, 5, 5), 6, 2, 2);
+  distort_interior(p.mesh, 0.3, 4);
+  RegionSetup r = solid_region();
+  r.fibre = Eigen::Vector3d::UnitX();
+  p.regions = {r};
+  DirichletCondition fix;
+  fix.node_set = "xmin";
+  p.dirichlet = {fix};
+  Traction t;
+  t.face_set = "xmax";
+  t.traction = Eigen::Vector3d(0.0005, 0.0, 0.0);
+  p.tractions = {t};
+  LoadStep step;
+  step.traction_scale = 1.0;
+  step.fibre["solid"] = FibreLoad{0.05, 0.0};
+  step.increments = 1;
+  p.steps = {step};
+  SolverOptions options;
+  options.residual_tolerance = 1e-13;
+  options.absolute_residual_tolerance = 1e-13;
+  const SolveSummary s = solve(p, options);
+  ASSERT_TRUE(s.converged) << s.report();
+  const auto& rec = s.steps[0].history.back();
+  const auto& r_k = rec.residual_norms;
+  ASSERT_GE(r_k.size(), 4u);
+  // Near the solution r_{k+1} <= C r_k² with a bounded C: normalize by r_0 and require the
+  // ratio to stay bounded while r_k falls by orders of magnitude (pairs ending at round-off,
+  // below 1e-10 r_0, say nothing about the rate).
+  const double r0 = r_k.front();
+  int checked = 0;
+  for (std::size_t k = 0; k + 1 < r_k.size(); ++k) {
+    const double e = r_k[k] / r0, e1 = r_k[k + 1] / r0;
+    if (e < 0.1 && e1 > 1e-10) {
+      EXPECT_LT(e1 / (e * e), 10.0) << "k = " << k;
+      ++checked;
+    }
+  }
+  EXPECT_GE(checked, 1);
+  EXPECT_EQ(s.steps[0].increments, 1);
+  EXPECT_EQ(s.steps[0].failed_increments, 0);
+  EXPECT_LE(rec.newton_iterations, 8);
+  EXPECT_LT(r_k.back(), 1e-10 * r0);
+}
+
+TEST(FeSolver, AbsurdLoadEndsWithFailureReport) {
+  Problem p;
+  p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(10, 2, 2), 4, 1, 1);
+  p.regions = {solid_region()};
+  DirichletCondition fix;
+  fix.node_set = "xmin";
+  p.dirichlet = {fix};
+  Traction t;
+  t.face_set = "xmax";
+  t.traction = Eigen::Vector3d(-1e4, 0, 0);   // crushes the bar through itself
+  p.tractions = {t};
+  LoadStep step;
+  step.name = "crush";
+  step.traction_scale = 1.0;
+  step.increments = 1;
+  p.steps = {step};
+  SolverOptions options;
+  options.min_increment = 1e-2;
+  options.max_newton_iterations = 15;
+  State state;
+  const SolveSummary s = solve(p, options, &state);
+  EXPECT_FALSE(s.converged);
+  ASSERT_EQ(s.steps.size(), 1u);
+  EXPECT_FALSE(s.steps[0].converged);
+  EXPECT_NE(s.steps[0].message.find("crush"), std::string::npos);
+  EXPECT_NE(s.steps[0].message.find("residual norms"), std::string::npos);
+  EXPECT_GE(s.steps[0].failed_increments, 6);
+  // The state keeps the last converged configuration (finite).
+  EXPECT_TRUE(state.displacement.allFinite());
+  EXPECT_FALSE(s.report().empty());
+  EXPECT_FALSE(s.to_json()["steps"][0]["converged"].get<bool>());
+}
