@@ -245,6 +245,20 @@ nlohmann::json Store::definition() const {
   return nlohmann::json::parse(q.text(0));
 }
 
+void Store::set_meta(const std::string& key, const nlohmann::json& value) {
+  std::lock_guard lock(mutex_);
+  Statement s(db_, "INSERT OR REPLACE INTO study (key, value) VALUES (?, ?)", path_);
+  s.bind(1, "meta:" + key).bind(2, value.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace)).run();
+}
+
+std::optional<nlohmann::json> Store::meta(const std::string& key) const {
+  std::lock_guard lock(mutex_);
+  Statement q(db_, "SELECT value FROM study WHERE key = ?", path_);
+  q.bind(1, "meta:" + key);
+  if (!q.step()) return std::nullopt;
+  return nlohmann::json::parse(q.text(0));
+}
+
 std::vector<std::int64_t> Store::add_points(const std::string& stage, const std::vector<fe_backend::NamedValues>& values,
                                             int first_iteration) {
   std::lock_guard lock(mutex_);

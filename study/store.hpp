@@ -67,6 +67,11 @@ class Store {
   nlohmann::json definition() const;  // the study definition recorded at creation
   std::filesystem::path path() const { return path_; }
 
+  // Small named JSON records next to the points (the definition of the last run, the metamodel
+  // prediction at each verification point). set_meta replaces.
+  void set_meta(const std::string& key, const nlohmann::json& value);
+  std::optional<nlohmann::json> meta(const std::string& key) const;
+
   // Inserts pending points in one transaction; returns their ids in order.
   std::vector<std::int64_t> add_points(const std::string& stage, const std::vector<fe_backend::NamedValues>& values,
                                        int first_iteration = 0);

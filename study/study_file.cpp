@@ -7,6 +7,8 @@
 #include <sstream>
 #include <toml++/toml.h>
 
+#include "doe/sampling.hpp"
+
 namespace prestretch::study {
 namespace fs = std::filesystem;
 
@@ -233,6 +235,11 @@ StudyDefinition parse_study(const std::string& text, const fs::path& source_name
   if (const auto* t = top.table("doe")) {
     Section s(*t, "doe", file);
     st.doe.method = s.string("method").value_or(st.doe.method);
+    try {
+      doe::parse_method(st.doe.method);
+    } catch (const std::exception& e) {
+      s.fail(s.get("method") ? s.get("method") : t, e.what());
+    }
     if (auto p = s.integer("points")) {
       if (*p < 0 || *p > 10000000) s.fail(s.get("points"), "'doe.points' must be between 0 and 10^7");
       st.doe.points = static_cast<int>(*p);
@@ -448,6 +455,64 @@ StudyDefinition parse_study(const std::string& text, const fs::path& source_name
       top.fail(root["constraints"][c.response].node(), "constraint '" + c.response + "' is not one of study.responses");
   if (st.doe.points == 0 && st.doe.augment.empty())
     top.fail(root.get("doe"), "'doe.points' must be positive (or give doe.augment)");
+  return st;
+}
+
+StudyDefinition definition_from_json(const nlohmann::json& j) {
+  StudyDefinition st;
+  st.name = j.value("name", "");
+  st.file = j.value("file", "");
+  st.output = j.value("output", "");
+  for (const auto& v : j.value("variables", nlohmann::json::array()))
+    st.variables.push_back({v.at(0).get<std::string>(), v.at(1).get<double>(), v.at(2).get<double>()});
+  st.responses = j.value("responses", std::vector<std::string>{});
+  if (j.contains("doe")) {
+    st.doe.method = j["doe"].value("method", st.doe.method);
+    st.doe.points = j["doe"].value("points", 0);
+    st.doe.seed = j["doe"].value("seed", std::uint64_t{1});
+    st.doe.augment = j["doe"].value("augment", "");
+  }
+  if (j.contains("backend")) {
+    st.backend.type = j["backend"].value("type", "");
+    st.backend.spec = j["backend"].value("spec", "");
+  }
+  for (const auto& t : j.value("targets", nlohmann::json::array()))
+    st.targets.push_back({t.at("response"), t.at("value"), t.value("weight", 1.0)});
+  for (const auto& c : j.value("constraints", nlohmann::json::array())) {
+    Constraint k{c.at("response"), std::nullopt, std::nullopt};
+    if (c.contains("lower")) k.lower = c["lower"].get<double>();
+    if (c.contains("upper")) k.upper = c["upper"].get<double>();
+    st.constraints.push_back(k);
+  }
+  if (j.contains("surrogate")) {
+    st.surrogate.anisotropic = j["surrogate"].value("anisotropic", false);
+    st.surrogate.smoothing = j["surrogate"].value("smoothing", false);
+  }
+  if (j.contains("sobol")) {
+    const auto& s = j["sobol"];
+    st.sobol.enabled = s.value("enabled", true);
+    st.sobol.samples = s.value("samples", st.sobol.samples);
+    st.sobol.bootstrap = s.value("bootstrap", st.sobol.bootstrap);
+    st.sobol.confidence = s.value("confidence", st.sobol.confidence);
+    st.sobol.seed = s.value("seed", st.sobol.seed);
+  }
+  if (j.contains("optimizer")) {
+    const auto& o = j["optimizer"];
+    st.optimizer.starts = o.value("starts", st.optimizer.starts);
+    st.optimizer.seed = o.value("seed", st.optimizer.seed);
+    st.optimizer.near_optimal = o.value("near_optimal", st.optimizer.near_optimal);
+    st.optimizer.near_optimal_samples = o.value("near_optimal_samples", st.optimizer.near_optimal_samples);
+  }
+  if (j.contains("verification")) {
+    const auto& v = j["verification"];
+    st.verification.tolerance = v.value("tolerance", st.verification.tolerance);
+    st.verification.budget = v.value("budget", st.verification.budget);
+    st.verification.rerun_closest = v.value("rerun_closest", st.verification.rerun_closest);
+  }
+  if (j.contains("run")) {
+    st.run.jobs = j["run"].value("jobs", 0);
+    st.run.max_attempts = j["run"].value("max_attempts", 2);
+  }
   return st;
 }
 

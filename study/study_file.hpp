@@ -20,7 +20,7 @@ struct StudyFileError : std::runtime_error {
 };
 
 struct DoeSpec {
-  std::string method = "olhs";  // handed to doe::parse_method (olhs, lhs, sobol, halton, factorial)
+  std::string method = "maximin-lhs";  // doe::parse_method: maximin-lhs, lhs, sobol, halton, full-factorial
   int points = 0;               // new points to generate (in addition to an augmented design)
   std::uint64_t seed = 1;
   // An existing design (CSV with one column per variable; response columns, when present, are
@@ -100,6 +100,9 @@ struct StudyDefinition {
   std::string fingerprint() const;  // 16 hex digits, FNV-1a 64 of identity().dump()
   nlohmann::json to_json() const;
 };
+
+// The analysis part of a definition back from to_json() (what `study report DIR` needs).
+StudyDefinition definition_from_json(const nlohmann::json& j);
 
 // Throws StudyFileError "FILE:LINE:COL: ..." (TOML syntax, unknown key, wrong type, bad value).
 StudyDefinition load_study(const std::filesystem::path& file);

@@ -58,3 +58,6 @@ prestretch_test(test_arm_contact SOURCES test_arm_contact.cpp LIBS prestretch::f
 prestretch_test(test_study_file SOURCES test_study_file.cpp LIBS prestretch::study)
 prestretch_test(test_store SOURCES test_store.cpp LIBS prestretch::study SQLite::SQLite3)
 prestretch_test(test_command_backend SOURCES test_command_backend.cpp LIBS prestretch::fe_backend)
+prestretch_test(test_study_end_to_end SOURCES test_study_end_to_end.cpp LIBS prestretch::study)
+prestretch_cli_test(test_study_cli test_study_cli.sh)
+prestretch_cli_test(test_study_resume test_study_resume.sh)
