@@ -18,7 +18,7 @@ cd "$work"
 
 # 1. An unknown key names the file and its line.
 printf '[doe]\npoints = 10\n[backend]\ntype = "analytic"\nfunction = "ishigami"\nsleeep = 1\n' > typo.toml
-expect_error "typo.toml:6:1: unknown key 'backend.sleeep'" "$prestretch" study run typo.toml
+expect_error "typo.toml:6:10: unknown key 'backend.sleeep'" "$prestretch" study run typo.toml
 [ ! -e study-output ] || fail "a bad study file created the output dir"
 
 # 2. A missing executable: an error before anything is evaluated, no database created.

@@ -15,13 +15,13 @@ write_study() {  # write_study DIR
 name = "resume"
 output = "out"
 [doe]
-method = "maximin-lhs"
+method = "lhs"
 points = 48
 seed = 3
 [backend]
 type = "analytic"
 function = "friedman"
-sleep = 0.02
+sleep = 0.1
 [targets]
 y = 16.0
 [sobol]
@@ -50,9 +50,9 @@ kills=0 partial=0
 for attempt in $(seq 1 40); do
   "$prestretch" study run "$work/killed/study.toml" --quiet > /dev/null 2>&1 &
   pid=$!
-  # 50 ms .. 1.5 s
+  # 50 ms .. 1.9 s
   delay=$(printf '0.%03d' $((RANDOM % 950 + 50)))
-  [ $((RANDOM % 3)) -eq 0 ] && delay=1.$((RANDOM % 5))
+  [ $((RANDOM % 3)) -eq 0 ] && delay=1.$((RANDOM % 9))
   sleep "$delay"
   if kill -0 "$pid" 2>/dev/null; then
     kill -9 "$pid" 2>/dev/null || true
@@ -88,6 +88,14 @@ done
 if ! diff <(stable_points "$work/ref") <(stable_points "$work/killed") > /dev/null; then
   echo "FAIL: points differ after resuming"
   diff <(stable_points "$work/ref") <(stable_points "$work/killed") | head -10
+  status=1
+fi
+# Done points are never recomputed: each kill interrupts at most `jobs` (2) running points, so the
+# attempts add up to at most one per point plus two per kill.
+attempts=$(tail -n +2 "$work/killed/out/report/points.csv" | cut -d, -f5 | awk '{s += $1} END {print s}')
+points=$(tail -n +2 "$work/killed/out/report/points.csv" | wc -l)
+if [ "$attempts" -gt $((points + 2 * kills)) ]; then
+  echo "FAIL: $attempts attempts for $points points after $kills kills: finished points were recomputed"
   status=1
 fi
 "$prestretch" study status "$work/killed/out"
