@@ -44,6 +44,7 @@ prestretch_test(test_fe_material SOURCES test_fe_material.cpp LIBS prestretch::f
 prestretch_test(test_fe_mesh SOURCES test_fe_mesh.cpp LIBS prestretch::fe)
 prestretch_test(test_fe_vtu SOURCES test_fe_vtu.cpp LIBS prestretch::fe)
 prestretch_test(test_fe_homogeneous SOURCES test_fe_homogeneous.cpp LIBS prestretch::fe)
+prestretch_test(test_fe_locking SOURCES test_fe_locking.cpp support/calculix.cpp LIBS prestretch::fe LABELS slow)
 
 # --- elbow (line-of-action yardstick) ---
 prestretch_test(test_line_of_action SOURCES test_line_of_action.cpp LIBS prestretch::arm)
