@@ -293,11 +293,12 @@ RbfModel fit_rbf(const MatrixXd& X, const VectorXd& y, const std::vector<doe::Va
   // ---- tuning --------------------------------------------------------------------------------
   int evaluations = 0;
   double best_seen = std::numeric_limits<double>::infinity();
+  double rounding_limit = options.max_rounding;  // relaxed below if no shape at all meets it
   auto criterion = [&](double c, const VectorXd& s, double lambda) {
     ++evaluations;
     const Solve sol = solve(data, c, s, lambda);
     // Past these limits the criterion itself is rounding noise: treat as infeasible.
-    if (!sol.ok || sol.condition_lower > 1e14 || sol.rounding > options.max_rounding)
+    if (!sol.ok || sol.condition_lower > 1e14 || sol.rounding > rounding_limit)
       return std::numeric_limits<double>::infinity();
     const double v = options.criterion == Criterion::loo ? sol.loo_mse : sol.gcv;
     best_seen = std::min(best_seen, v);
@@ -321,13 +322,22 @@ RbfModel fit_rbf(const MatrixXd& X, const VectorXd& y, const std::vector<doe::Va
     const int nl = tune_lambda ? 8 : 1;
     double best = std::numeric_limits<double>::infinity();
     int best_ic = -1, best_il = 0;
-    for (int ic = 0; ic < nc; ++ic)
-      for (int il = 0; il < nl; ++il) {
-        const double cc = tune_c ? std::exp(lc_lo + (lc_hi - lc_lo) * ic / (nc - 1)) : c;
-        const double ll = tune_lambda ? std::exp(ll_lo + (ll_hi - ll_lo) * il / (nl - 1)) : lambda;
-        const double v = criterion(cc, s, ll);
-        if (v < best) { best = v; best_ic = ic; best_il = il; }
-      }
+    auto scan = [&] {
+      for (int ic = 0; ic < nc; ++ic)
+        for (int il = 0; il < nl; ++il) {
+          const double cc = tune_c ? std::exp(lc_lo + (lc_hi - lc_lo) * ic / (nc - 1)) : c;
+          const double ll = tune_lambda ? std::exp(ll_lo + (ll_hi - ll_lo) * il / (nl - 1)) : lambda;
+          const double v = criterion(cc, s, ll);
+          if (v < best) { best = v; best_ic = ic; best_il = il; }
+        }
+    };
+    scan();
+    if (best_ic < 0) {
+      // Very many or very clustered points: even the smallest shape has large cancelling weights.
+      // Fit anyway and say so (the final report carries the rounding warning).
+      rounding_limit = std::numeric_limits<double>::infinity();
+      scan();
+    }
     if (best_ic < 0)
       throw std::runtime_error("RBF fit: the system is numerically singular for every shape parameter in [" +
                                fmt(options.shape_min) + ", " + fmt(options.shape_max) + "]");
@@ -412,7 +422,8 @@ RbfModel fit_rbf(const MatrixXd& X, const VectorXd& y, const std::vector<doe::Va
   if (data.m <= 1500) {
     // Exact 2-norm condition (eigenvalues of the SPD reduced matrix); O(m^3), fine at DOE sizes.
     Eigen::SelfAdjointEigenSolver<MatrixXd> eig(sol.B, Eigen::EigenvaluesOnly);
-    rep.condition_estimate = eig.eigenvalues().maxCoeff() / eig.eigenvalues().minCoeff();
+    const double lo = eig.eigenvalues().minCoeff(), hi = eig.eigenvalues().maxCoeff();
+    rep.condition_estimate = lo > 0.0 ? hi / lo : std::numeric_limits<double>::max();
   } else {
     rep.condition_estimate = sol.condition_lower;
   }
