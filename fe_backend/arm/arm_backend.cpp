@@ -1,0 +1,122 @@
+#include "fe_backend/arm/arm_backend.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+
+namespace prestretch::arm {
+
+namespace {
+
+double number(const std::string& key, const std::string& value) {
+  std::size_t used = 0;
+  double v = 0.0;
+  try {
+    v = std::stod(value, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != value.size() || !std::isfinite(v))
+    throw std::invalid_argument("arm backend: option '" + key + "' needs a number, got '" + value + "'");
+  return v;
+}
+
+}  // namespace
+
+ArmBackendOptions parse_arm_backend_options(std::string_view text) {
+  ArmBackendOptions o;
+  std::string s(text);
+  std::size_t start = 0;
+  while (start <= s.size() && !s.empty()) {
+    const std::size_t end = std::min(s.find(',', start), s.size());
+    const std::string item = s.substr(start, end - start);
+    start = end + 1;
+    if (item.empty()) {
+      if (end >= s.size()) break;
+      continue;
+    }
+    const auto eq = item.find('=');
+    const std::string key = item.substr(0, eq), value = eq == std::string::npos ? "" : item.substr(eq + 1);
+    if (eq == std::string::npos) {
+      if (key == "no-contact") o.protocol.contact = false;
+      else if (key == "no-bands") o.protocol.bands = false;
+      else o.level = parse_mesh_level(key);   // throws listing coarse|medium|fine
+    } else if (key == "mesh") {
+      o.mesh_file = value;
+    } else if (key == "rtol") {
+      o.protocol.solver.residual_tolerance = number(key, value);
+    } else if (key == "increments") {
+      o.protocol.increments = static_cast<int>(number(key, value));
+      if (o.protocol.increments < 1) throw std::invalid_argument("arm backend: increments must be >= 1");
+    } else if (key == "contact_k") {
+      o.protocol.contact_stiffness = number(key, value);
+      if (!(o.protocol.contact_stiffness > 0)) throw std::invalid_argument("arm backend: contact_k must be > 0");
+    } else {
+      throw std::invalid_argument("arm backend: unknown option '" + item +
+                                  "' (coarse|medium|fine, mesh=FILE, rtol=, increments=, contact_k=, "
+                                  "no-contact, no-bands)");
+    }
+    if (end >= s.size()) break;
+  }
+  return o;
+}
+
+ArmBackend::ArmBackend(ArmBackendOptions options) : options_(std::move(options)) {
+  if (!options_.mesh_file.empty()) {
+    model_ = read_arm(options_.mesh_file);
+  } else {
+    ArmOptions a;
+    a.level = options_.level;
+    model_ = build_arm(a);
+  }
+}
+
+std::string ArmBackend::name() const {
+  return "arm:" + (options_.mesh_file.empty() ? to_string(options_.level) : "mesh=" + options_.mesh_file);
+}
+
+std::vector<doe::Variable> ArmBackend::variables() const {
+  std::vector<doe::Variable> v;
+  for (const MusclePart& m : model_.muscles)
+    v.push_back({m.key, options_.protocol.lower_bound, options_.protocol.upper_bound});
+  return v;
+}
+
+std::vector<std::string> ArmBackend::responses() const {
+  std::vector<std::string> r{"theta_ls1", "M_E", "theta_ls3", "theta_ex", "theta_fl",
+                             "flexion",   "extension", "rom", "r"};
+  for (const char* tag : {"_ls4", "_ls6"})
+    for (const MusclePart& m : model_.muscles) r.push_back("F_" + m.key + tag);
+  return r;
+}
+
+fe_backend::Evaluation ArmBackend::evaluate(const fe_backend::NamedValues& point) {
+  const auto t0 = std::chrono::steady_clock::now();
+  fe_backend::Evaluation e;
+  Prestretch pre;
+  for (const MusclePart& m : model_.muscles) {
+    const auto it = point.find(m.key);
+    if (it != point.end()) pre[m.key] = it->second;
+  }
+  try {
+    const ProtocolSummary s = run_protocol(model_, pre, options_.protocol);
+    e.diagnostics = s.to_json();
+    if (s.converged) {
+      e.responses = s.responses();
+    } else {
+      e.status = fe_backend::Status::failed;
+      e.message = "step " + s.failed_step + " did not converge: " + s.message;
+    }
+  } catch (const std::exception& ex) {
+    e.status = fe_backend::Status::failed;
+    e.message = ex.what();
+  }
+  e.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return e;
+}
+
+std::unique_ptr<fe_backend::Backend> make_arm_backend(std::string_view options) {
+  return std::make_unique<ArmBackend>(parse_arm_backend_options(options));
+}
+
+}  // namespace prestretch::arm

@@ -1,0 +1,581 @@
+#include "fe_backend/arm/protocol.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+
+#include "fe_backend/fe/assembly.hpp"
+#include "fe_backend/fe/contact.hpp"
+#include "fe_backend/fe/forces.hpp"
+#include "fe_backend/fe/vtu.hpp"
+
+namespace prestretch::arm {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+double rad(double deg) { return deg * kPi / 180.0; }
+double deg(double r) { return r * 180.0 / kPi; }
+
+using Clock = std::chrono::steady_clock;
+
+const char* const kParts[] = {"belly", "transition_proximal", "transition_distal", "tendon_proximal",
+                              "tendon_distal"};
+
+// Nodes on the boundary of the mesh (faces that belong to one tet only).
+std::vector<char> boundary_nodes(const fe::Mesh& mesh) {
+  std::vector<std::array<int, 3>> faces;
+  faces.reserve(4 * mesh.tets.size());
+  static const int local[4][3] = {{1, 2, 3}, {0, 2, 3}, {0, 1, 3}, {0, 1, 2}};
+  for (const auto& t : mesh.tets)
+    for (const auto& f : local) {
+      std::array<int, 3> face{t[f[0]], t[f[1]], t[f[2]]};
+      std::sort(face.begin(), face.end());
+      faces.push_back(face);
+    }
+  std::sort(faces.begin(), faces.end());
+  std::vector<char> on(mesh.num_nodes(), 0);
+  for (std::size_t i = 0; i < faces.size();) {
+    std::size_t j = i + 1;
+    while (j < faces.size() && faces[j] == faces[i]) ++j;
+    if (j - i == 1)
+      for (int a : faces[i]) on[a] = 1;
+    i = j;
+  }
+  return on;
+}
+
+Eigen::Vector3d centroid(const fe::Mesh& mesh, const std::vector<int>& nodes) {
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (int a : nodes) c += mesh.nodes.col(a);
+  return nodes.empty() ? c : Eigen::Vector3d(c / static_cast<double>(nodes.size()));
+}
+
+std::string fmt(const char* f, double v) {
+  char b[64];
+  std::snprintf(b, sizeof b, f, v);
+  return b;
+}
+
+}  // namespace
+
+nlohmann::json StepRecord::to_json() const {
+  nlohmann::json j{{"name", name},
+                   {"converged", converged},
+                   {"theta", theta_deg},
+                   {"hinge_moment_Nmm", hinge_moment_Nmm},
+                   {"force_N", force_N},
+                   {"newton_iterations", newton_iterations},
+                   {"increments", increments},
+                   {"failed_increments", failed_increments},
+                   {"max_penetration_mm", max_penetration_mm},
+                   {"angle_solves", angle_solves},
+                   {"wall_seconds", wall_seconds}};
+  if (!deepest_contact.empty()) j["deepest_contact"] = deepest_contact;
+  if (!message.empty()) j["message"] = message;
+  return j;
+}
+
+nlohmann::json ProtocolSummary::to_json() const {
+  nlohmann::json j{{"converged", converged}, {"theta_ini", theta_ini}, {"theta_ls1", theta_ls1},
+                   {"M_E", elbow_moment_Nmm},             {"theta_ls3", theta_ls3}, {"theta_ex", theta_ex},
+                   {"theta_fl", theta_fl},   {"flexion", flexion},     {"extension", extension},
+                   {"rom", rom},             {"r", r},                 {"wall_seconds", wall_seconds},
+                   {"num_nodes", num_nodes}, {"num_tets", num_tets},   {"num_equations", num_equations}};
+  j["steps"] = nlohmann::json::array();
+  for (const StepRecord& s : steps) j["steps"].push_back(s.to_json());
+  if (!converged) {
+    j["failed_step"] = failed_step;
+    j["message"] = message;
+  }
+  return j;
+}
+
+std::string ProtocolSummary::report() const {
+  std::ostringstream os;
+  char line[320];
+  std::snprintf(line, sizeof line, "arm: %d nodes, %d tets, %d equations\n", num_nodes, num_tets,
+                num_equations);
+  os << line;
+  os << "step                  conv  Θ deg     moment Nmm  newton incr cut  pen mm   wall s  forces N\n";
+  for (const StepRecord& s : steps) {
+    std::snprintf(line, sizeof line, "%-21s %-5s %8.3f %12.2f %6d %4d %3d %7.4f %8.2f ",
+                  s.name.substr(0, 21).c_str(), s.converged ? "yes" : "NO", s.theta_deg,
+                  s.hinge_moment_Nmm, s.newton_iterations, s.increments, s.failed_increments,
+                  s.max_penetration_mm, s.wall_seconds);
+    os << line;
+    for (const auto& [k, f] : s.force_N) os << " " << k << "=" << fmt("%.2f", f);
+    os << "\n";
+    if (!s.message.empty()) os << "  " << s.message << "\n";
+  }
+  if (converged) {
+    std::snprintf(line, sizeof line,
+                  "Θ_ini %.2f  Θ_ls1 %.2f  M_E %.1f N·mm  Θ_ls3 %.2f  Θ_Ex %.2f  Θ_Fl %.2f\n"
+                  "flexion %.2f°  extension %.2f°  RoM %.2f°  r %.4f  (%.2f s)\n",
+                  theta_ini, theta_ls1, elbow_moment_Nmm, theta_ls3, theta_ex, theta_fl, flexion, extension, rom, r,
+                  wall_seconds);
+    os << line;
+  } else {
+    os << "FAILED in " << failed_step << ": " << message << "\n";
+  }
+  return os.str();
+}
+
+fe_backend::NamedValues ProtocolSummary::responses() const {
+  fe_backend::NamedValues out{{"theta_ls1", theta_ls1}, {"M_E", elbow_moment_Nmm},         {"theta_ls3", theta_ls3},
+                              {"theta_ex", theta_ex},   {"theta_fl", theta_fl}, {"flexion", flexion},
+                              {"extension", extension}, {"rom", rom},           {"r", r}};
+  for (const StepRecord& s : steps) {
+    const char* tag = s.name.rfind("LS-4", 0) == 0 ? "_ls4" : s.name.rfind("LS-6", 0) == 0 ? "_ls6" : nullptr;
+    if (!tag) continue;
+    for (const auto& [key, f] : s.force_N) out["F_" + key + tag] = f;
+  }
+  return out;
+}
+
+Prestretch parse_prestretch(const std::string& text) {
+  Prestretch out;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    const auto eq = item.find('=');
+    if (eq == std::string::npos || eq == 0 || eq + 1 == item.size())
+      throw std::invalid_argument("--prestretch: '" + item + "' is not KEY=VALUE (e.g. bi=0.15)");
+    const std::string key = item.substr(0, eq), value = item.substr(eq + 1);
+    std::size_t used = 0;
+    double v = 0;
+    try {
+      v = std::stod(value, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != value.size() || !std::isfinite(v))
+      throw std::invalid_argument("--prestretch: value '" + value + "' of '" + key + "' is not a number");
+    if (!out.emplace(key, v).second)
+      throw std::invalid_argument("--prestretch: '" + key + "' is given twice");
+  }
+  if (out.empty()) throw std::invalid_argument("--prestretch: no values given");
+  return out;
+}
+
+void validate_prestretch(const ArmModel& model, const Prestretch& prestretch,
+                         const ProtocolOptions& options) {
+  std::string keys;
+  for (const MusclePart& m : model.muscles) keys += (keys.empty() ? "" : ", ") + m.key;
+  for (const auto& [key, value] : prestretch) {
+    const bool known = std::any_of(model.muscles.begin(), model.muscles.end(),
+                                   [&](const MusclePart& m) { return m.key == key; });
+    if (!known)
+      throw std::invalid_argument("pre-stretch for unknown muscle '" + key + "' (the model has " + keys + ")");
+    if (!(value >= options.lower_bound && value <= options.upper_bound))
+      throw std::invalid_argument("pre-stretch " + key + "=" + fmt("%g", value) + " is outside [" +
+                                  fmt("%g", options.lower_bound) + ", " + fmt("%g", options.upper_bound) +
+                                  "] (paper Table 5)");
+  }
+  for (const MusclePart& m : model.muscles)
+    if (!prestretch.count(m.key))
+      throw std::invalid_argument("no pre-stretch given for muscle '" + m.key + "' (" + m.name + ")");
+}
+
+std::map<std::string, fe::FibreLoad> muscle_loads(const MusclePart& m, double belly, double activation) {
+  std::map<std::string, fe::FibreLoad> out;
+  out[m.region("belly")] = {belly, activation};
+  out[m.region("transition_proximal")] = {m.transition_prestretch, activation};
+  out[m.region("transition_distal")] = {m.transition_prestretch, activation};
+  out[m.region("tendon_proximal")] = {m.tendon_prestretch, activation};
+  out[m.region("tendon_distal")] = {m.tendon_prestretch, activation};
+  return out;
+}
+
+fe::Problem arm_problem(const ArmModel& model, const ProtocolOptions& options) {
+  fe::Problem p;
+  p.mesh = model.mesh;
+  const fe::Mesh& mesh = p.mesh;
+  // Materials per region (paper Table 2): belly muscle, transition zone, tendon.
+  std::set<std::string> expected;
+  for (const MusclePart& m : model.muscles)
+    for (const char* part : kParts) {
+      const std::string name = m.region(part);
+      expected.insert(name);
+      if (std::find(mesh.region_names.begin(), mesh.region_names.end(), name) == mesh.region_names.end())
+        throw std::invalid_argument("arm mesh lacks the region '" + name + "'");
+      fe::RegionSetup r;
+      r.name = name;
+      const std::string sp = part;
+      r.material = sp == "belly" ? fe::MaterialParameters::muscle()
+                   : sp.rfind("transition", 0) == 0 ? fe::MaterialParameters::transition()
+                                                    : fe::MaterialParameters::tendon();
+      p.regions.push_back(r);
+    }
+  for (const std::string& name : mesh.region_names)
+    if (!expected.count(name))
+      throw std::invalid_argument("arm mesh region '" + name + "' belongs to no muscle part");
+  if (!model.tet_fibre.empty()) p.tet_fibre = model.tet_fibre;
+  for (const std::string& set : {model.humerus_set, model.forearm_set})
+    if (!mesh.node_sets.count(set)) throw std::invalid_argument("arm mesh lacks the node set '" + set + "'");
+  p.dirichlet.push_back({model.humerus_set, {true, true, true}, Eigen::Vector3d::Zero()});
+  fe::RigidHinge h;
+  h.node_set = model.forearm_set;
+  h.axis_point = model.hinge_point;
+  h.axis_direction = model.hinge_axis;
+  h.mass = model.forearm_mass_t;
+  h.centre_of_mass = model.forearm_centre_of_mass;
+  p.hinge = h;
+
+  // Contact candidates: boundary nodes that are neither tied to a bone nor already inside the
+  // capsule in the reference pose (those lie where the geometry attaches muscle to bone).
+  const std::vector<char> surface = boundary_nodes(mesh);
+  std::vector<char> tied(mesh.num_nodes(), 0);
+  for (const std::string& set : {model.humerus_set, model.forearm_set})
+    for (int a : mesh.node_set(set)) tied[a] = 1;
+  struct Bone { const Capsule* capsule; bool moves; };
+  std::vector<Bone> bones;
+  for (const Capsule& c : model.humerus) bones.push_back({&c, false});
+  for (const Capsule& c : model.forearm) bones.push_back({&c, true});
+  if (options.contact)
+    for (const Bone& b : bones) {
+      std::vector<int> candidates;
+      for (int a = 0; a < mesh.num_nodes(); ++a) {
+        if (!surface[a] || tied[a]) continue;
+        const Eigen::Vector3d X = mesh.nodes.col(a);
+        const double d = (X - fe::closest_point_on_segment(b.capsule->a, b.capsule->b, X)).norm();
+        // Nodes within a few radii only: far nodes cannot reach the bone in one design point.
+        if (d >= b.capsule->radius && d < b.capsule->radius + 60.0) candidates.push_back(a);
+      }
+      const std::string set = "contact." + b.capsule->name;
+      p.mesh.node_sets[set] = candidates;
+      p.contacts.push_back({b.capsule->name, b.capsule->a, b.capsule->b, b.capsule->radius, b.moves, set,
+                            options.contact_stiffness});
+    }
+
+  // Bands over biceps and brachioradialis (paper Fig. 1): springs from mid-belly surface nodes to
+  // the nearest bone axis point, each k = E A / (L n) so the band's stiffness E A / L is shared.
+  if (options.bands && !bones.empty())
+    for (const MusclePart& m : model.muscles) {
+      if (m.name != "biceps" && m.name != "brachioradialis") continue;
+      const Eigen::Vector3d o = centroid(mesh, mesh.node_set(m.origin_set()));
+      const Eigen::Vector3d i = centroid(mesh, mesh.node_set(m.insertion_set()));
+      const Eigen::Vector3d axis = i - o;
+      const int belly = mesh.region(m.region("belly"));
+      std::vector<char> in_belly(mesh.num_nodes(), 0);
+      for (int e = 0; e < mesh.num_tets(); ++e)
+        if (mesh.tet_region[e] == belly)
+          for (int a : mesh.tets[e]) in_belly[a] = 1;
+      std::vector<std::pair<double, int>> ranked;
+      for (int a = 0; a < mesh.num_nodes(); ++a)
+        if (in_belly[a] && surface[a] && !tied[a])
+          ranked.push_back({std::abs((mesh.nodes.col(a) - o).dot(axis) / axis.squaredNorm() - 0.5), a});
+      std::sort(ranked.begin(), ranked.end());
+      const int n = std::min<int>(options.band_nodes, static_cast<int>(ranked.size()));
+      for (int q = 0; q < n; ++q) {
+        const int a = ranked[q].second;
+        const Eigen::Vector3d X = mesh.nodes.col(a);
+        const Bone* best = nullptr;
+        double best_gap = 1e300;
+        Eigen::Vector3d anchor = Eigen::Vector3d::Zero();
+        for (const Bone& b : bones) {
+          const Eigen::Vector3d c = fe::closest_point_on_segment(b.capsule->a, b.capsule->b, X);
+          const double gap = (X - c).norm() - b.capsule->radius;
+          if (gap < best_gap) {
+            best_gap = gap;
+            best = &b;
+            anchor = c;
+          }
+        }
+        const double L = std::max((X - anchor).norm(), 1.0);
+        const double k = options.band_modulus * options.band_width * options.band_thickness / (L * n);
+        p.springs.push_back({m.name + ".band", a, anchor, best->moves, k, -1.0});
+      }
+    }
+  return p;
+}
+
+struct ArmSimulation::Impl {
+  fe::Problem problem;
+  fe::State state;
+  std::unique_ptr<fe::Assembler> assembler;   // for forces and VTU output
+  std::unique_ptr<fe::VtuSeries> series;
+  std::string series_dir;
+};
+
+ArmSimulation::ArmSimulation(const ArmModel& model, const Prestretch& prestretch,
+                             const ProtocolOptions& options)
+    : model_(model), prestretch_(prestretch), options_(options), impl_(new Impl) {
+  try {
+    validate_prestretch(model, prestretch, options);
+    impl_->problem = arm_problem(model, options);
+    impl_->problem.steps = {fe::LoadStep{}};
+    impl_->assembler = std::make_unique<fe::Assembler>(impl_->problem);
+  } catch (...) {
+    delete impl_;
+    throw;
+  }
+}
+
+ArmSimulation::~ArmSimulation() { delete impl_; }
+
+double ArmSimulation::theta_deg() const { return model_.theta_ini_deg + deg(impl_->state.hinge_angle); }
+int ArmSimulation::num_equations() const { return impl_->assembler->num_equations(); }
+const fe::State& ArmSimulation::state() const { return impl_->state; }
+const fe::Problem& ArmSimulation::problem() const { return impl_->problem; }
+
+StepRecord ArmSimulation::run(fe::LoadStep step) {
+  const auto t0 = Clock::now();
+  StepRecord rec;
+  rec.name = step.name;
+  fe::Problem& p = impl_->problem;
+  step.increments = std::max(1, step.increments);
+  p.steps = {step};
+  fe::SolverOptions so = options_.solver;
+  fe::Penetration worst;
+  so.after_increment = [&](const fe::State& s, int, int) {
+    if (p.contacts.empty()) return;
+    const fe::Penetration pen = fe::max_penetration(p, p.mesh.nodes + s.displacement, s.hinge_angle);
+    if (pen.depth > worst.depth) worst = pen;
+  };
+  so.after_step = nullptr;
+  const fe::SolveSummary summary = fe::solve(p, so, &impl_->state);
+  const fe::StepSummary& s = summary.steps.at(0);
+  rec.converged = s.converged;
+  rec.newton_iterations = s.newton_iterations;
+  rec.increments = s.increments;
+  rec.failed_increments = s.failed_increments;
+  rec.message = s.message;
+  rec.theta_deg = theta_deg();
+  rec.hinge_moment_Nmm = impl_->state.hinge_moment;
+  rec.max_penetration_mm = worst.depth;
+  rec.deepest_contact = worst.capsule;
+  if (impl_->state.initialized) {
+    std::vector<std::string> sets;
+    for (const MusclePart& m : model_.muscles) sets.push_back(m.insertion_set());
+    const auto forces = fe::node_set_forces(*impl_->assembler, impl_->state, sets);
+    for (const MusclePart& m : model_.muscles) rec.force_N[m.key] = forces.at(m.insertion_set()).magnitude;
+  }
+  rec.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  return rec;
+}
+
+double ArmSimulation::stop_moment(double theta) const {
+  const double k = options_.stop_stiffness_Nmm_per_rad;
+  if (theta > options_.theta_max_deg) return k * rad(theta - options_.theta_max_deg);
+  if (theta < options_.theta_min_deg) return k * rad(theta - options_.theta_min_deg);
+  return 0.0;
+}
+
+namespace {
+void accumulate(StepRecord& total, const StepRecord& part) {
+  total.newton_iterations += part.newton_iterations;
+  total.increments += part.increments;
+  total.failed_increments += part.failed_increments;
+  total.angle_solves += 1;
+  if (part.max_penetration_mm > total.max_penetration_mm) {
+    total.max_penetration_mm = part.max_penetration_mm;
+    total.deepest_contact = part.deepest_contact;
+  }
+  total.converged = part.converged;
+  total.theta_deg = part.theta_deg;
+  total.hinge_moment_Nmm = part.hinge_moment_Nmm;
+  total.force_N = part.force_N;
+  if (!part.converged) total.message = part.message;
+}
+}  // namespace
+
+StepRecord ArmSimulation::equilibrium(fe::LoadStep loads, double moment) {
+  const auto t0 = Clock::now();
+  StepRecord total;
+  total.name = loads.name;
+  auto finish = [&]() {
+    total.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+    total.hinge_moment_Nmm = moment;
+    return total;
+  };
+  // 1. The loads with the hinge held where it is.
+  loads.hinge_moment.reset();
+  loads.hinge_angle = impl_->state.hinge_angle;
+  accumulate(total, run(loads));
+  if (!total.converged) return finish();
+  const fe::RigidHinge& h = *impl_->problem.hinge;
+  const double scale = std::max({std::abs(moment), 100.0,
+                                 h.mass * options_.gravity.norm() * (h.centre_of_mass - h.axis_point).norm()});
+  const double tol = options_.moment_tolerance * scale;
+  // g(θ) = ∂Π/∂θ: reaction − applied moment + stop; the arm turns towards −g.
+  auto g_here = [&]() { return impl_->state.hinge_moment - moment + stop_moment(theta_deg()); };
+  auto g_at = [&](double hinge_angle, bool* ok) {
+    fe::LoadStep s;
+    s.name = loads.name;
+    s.hinge_angle = hinge_angle;
+    s.increments = 1;
+    accumulate(total, run(s));
+    *ok = total.converged;
+    return g_here();
+  };
+  double a = impl_->state.hinge_angle, ga = g_here();
+  if (std::abs(ga) <= tol) return finish();
+  const double direction = ga > 0 ? -1.0 : 1.0;
+  double step = rad(options_.search_step_deg);
+  double b = a, gb = ga;
+  bool ok = true;
+  for (;;) {   // 2. follow the arm until the out-of-balance moment changes sign
+    b = a + direction * step;
+    const double theta_b = model_.theta_ini_deg + deg(b);
+    if (theta_b < options_.search_min_deg || theta_b > options_.search_max_deg) {
+      total.converged = false;
+      total.message = "no equilibrium between " + fmt("%.1f", options_.search_min_deg) + "° and " +
+                      fmt("%.1f", options_.search_max_deg) + "° (out-of-balance moment " +
+                      fmt("%.4g", ga) + " N·mm)";
+      return finish();
+    }
+    gb = g_at(b, &ok);
+    if (!ok) return finish();
+    if (std::abs(gb) <= tol) return finish();
+    if ((gb > 0) != (ga > 0)) break;
+    a = b;
+    ga = gb;
+    step = std::min(step * 1.5, rad(options_.max_search_step_deg));
+  }
+  // 3. Illinois regula falsi on the bracket [a, b]; the last solve is the answer.
+  for (int it = 0; it < 60; ++it) {
+    const double c = b - gb * (b - a) / (gb - ga);
+    const double gc = g_at(c, &ok);
+    if (!ok) return finish();
+    if (std::abs(gc) <= tol || std::abs(b - a) < 1e-9) return finish();
+    if ((gc > 0) != (gb > 0)) {
+      a = b;
+      ga = gb;
+    } else {
+      ga *= 0.5;
+    }
+    b = c;
+    gb = gc;
+  }
+  total.converged = false;
+  total.message = "equilibrium search did not converge (out-of-balance moment " + fmt("%.4g", gb) + " N·mm)";
+  return finish();
+}
+
+StepRecord ArmSimulation::prestretch_step() {
+  fe::LoadStep step;
+  step.name = "LS-1 pre-stretch";
+  for (const MusclePart& m : model_.muscles)
+    for (const auto& [region, load] : muscle_loads(m, prestretch_.at(m.key), 0.0)) step.fibre[region] = load;
+  step.increments = options_.increments;
+  return equilibrium(step, 0.0);
+}
+
+StepRecord ArmSimulation::angle_step(const std::string& name, double theta) {
+  fe::LoadStep step;
+  step.name = name;
+  step.hinge_angle = rad(theta - model_.theta_ini_deg);
+  step.increments = options_.increments;
+  return run(step);
+}
+
+StepRecord ArmSimulation::load_step(const std::string& name, double moment, bool gravity,
+                                    const std::map<std::string, double>& activation) {
+  fe::LoadStep step;
+  step.name = name;
+  step.gravity = gravity ? options_.gravity : Eigen::Vector3d::Zero();
+  for (const auto& [key, alpha] : activation) {
+    const auto it = std::find_if(model_.muscles.begin(), model_.muscles.end(),
+                                 [&](const MusclePart& m) { return m.key == key; });
+    if (it == model_.muscles.end()) throw std::invalid_argument("activation for unknown muscle '" + key + "'");
+    if (!(alpha >= 0.0 && alpha <= 1.0))
+      throw std::invalid_argument("activation of '" + key + "' must be in [0, 1]");
+    for (const auto& [region, load] : muscle_loads(*it, prestretch_.at(key), alpha)) step.fibre[region] = load;
+  }
+  step.increments = options_.increments;
+  return equilibrium(step, moment);
+}
+
+void ArmSimulation::write_vtu(const std::string& directory, double time) {
+  if (!impl_->series || impl_->series_dir != directory) {
+    impl_->series = std::make_unique<fe::VtuSeries>(directory, "arm");
+    impl_->series_dir = directory;
+  }
+  const fe::Mesh& mesh = impl_->problem.mesh;
+  const fe::State& s = impl_->state;
+  Eigen::Matrix3Xd u = s.initialized ? s.displacement : Eigen::Matrix3Xd::Zero(3, mesh.num_nodes());
+  const Eigen::Matrix3Xd x = mesh.nodes + u;
+  fe::VtuData data;
+  fe::VtuArray disp{"displacement", 3, std::vector<double>(u.data(), u.data() + u.size()), false};
+  data.point_data.push_back(disp);
+  fe::VtuArray fibre{"fibre", 3, {}, false}, lam{"lambda_C", 1, {}, false}, lam_s{"lambda_s", 1, {}, false},
+      act{"activation", 1, {}, false}, region{"region", 1, {}, true};
+  for (int e = 0; e < mesh.num_tets(); ++e) {
+    const auto& t = mesh.tets[e];
+    const auto& dN = impl_->assembler->shape_gradients(e);
+    Eigen::Matrix3d F = Eigen::Matrix3d::Zero();
+    for (int i = 0; i < 4; ++i) F += x.col(t[i]) * dN.row(i);
+    const Eigen::Vector3d a0 = impl_->assembler->tet_fibre(e);
+    const Eigen::Vector3d a = F * a0;
+    const double lc = a.norm();
+    for (int c = 0; c < 3; ++c) fibre.values.push_back(a[c] / lc);
+    lam.values.push_back(lc);
+    const int r = mesh.tet_region[e];
+    const fe::FibreLoad load = r < static_cast<int>(s.loads.fibre.size()) ? s.loads.fibre[r] : fe::FibreLoad{};
+    lam_s.values.push_back(lc + load.prestretch);
+    act.values.push_back(load.activation);
+    region.values.push_back(r);
+  }
+  data.cell_data = {fibre, lam, lam_s, act, region};
+  impl_->series->write(time, x, mesh.tets, data);
+}
+
+ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch,
+                             const ProtocolOptions& options, const std::string& vtu_directory) {
+  const auto t0 = Clock::now();
+  ArmSimulation sim(model, prestretch, options);   // validates before any solve
+  ProtocolSummary out;
+  out.theta_ini = model.theta_ini_deg;
+  out.num_nodes = model.mesh.num_nodes();
+  out.num_tets = model.mesh.num_tets();
+  out.num_equations = sim.num_equations();
+  std::map<std::string, double> extensors_on, extensors_off, flexors_on;
+  for (const MusclePart& m : model.muscles) {
+    if (m.role == MuscleRole::extensor) {
+      extensors_on[m.key] = 1.0;
+      extensors_off[m.key] = 0.0;
+    } else {
+      flexors_on[m.key] = 1.0;
+    }
+  }
+  int index = 0;
+  auto keep = [&](StepRecord rec) {
+    out.steps.push_back(rec);
+    if (!vtu_directory.empty() && rec.converged) sim.write_vtu(vtu_directory, ++index);
+    if (!rec.converged) {
+      out.failed_step = rec.name;
+      out.message = rec.message;
+    }
+    return rec.converged;
+  };
+  if (!vtu_directory.empty()) sim.write_vtu(vtu_directory, 0);
+  bool ok = keep(sim.prestretch_step());
+  if (ok) out.theta_ls1 = out.steps.back().theta_deg;
+  ok = ok && keep(sim.angle_step("LS-2 elbow moment", model.theta_ini_deg));
+  if (ok) out.elbow_moment_Nmm = out.steps.back().hinge_moment_Nmm;
+  ok = ok && keep(sim.load_step("LS-3 gravity", out.elbow_moment_Nmm, true, {}));
+  if (ok) out.theta_ls3 = out.steps.back().theta_deg;
+  ok = ok && keep(sim.load_step("LS-4 extensors", out.elbow_moment_Nmm, true, extensors_on));
+  if (ok) out.theta_ex = out.steps.back().theta_deg;
+  ok = ok && keep(sim.load_step("LS-5 extensors off", out.elbow_moment_Nmm, true, extensors_off));
+  ok = ok && keep(sim.load_step("LS-6 flexors", out.elbow_moment_Nmm, true, flexors_on));
+  if (ok) out.theta_fl = out.steps.back().theta_deg;
+  out.converged = ok;
+  if (ok) {
+    // LS-7 (paper eqs. 11-12): rotations measured from Θ_ini.
+    out.flexion = out.theta_fl - out.theta_ini;
+    out.extension = out.theta_ini - out.theta_ex;
+    out.rom = out.flexion + out.extension;
+    out.r = out.rom != 0.0 ? out.flexion / out.rom : 0.0;
+  }
+  out.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  return out;
+}
+
+}  // namespace prestretch::arm

@@ -1,0 +1,147 @@
+#pragma once
+// The load-step protocol of one design point on the embedded FE arm (DESIGN.md "Load-step
+// protocol", paper 2.3.2): LS-1 pre-stretch → Θ_ls1; LS-2 the hinge driven back to Θ_ini, its
+// reaction is the elbow moment M_E, kept applied from then on; LS-3 gravity → Θ_ls3; LS-4
+// extensors α = 1 → Θ_Ex; LS-5 extensors off; LS-6 flexors α = 1 → Θ_Fl; LS-7 the flexion ratio
+// r = Θ_Fl,rel / (Θ_Fl,rel + Θ_Ex,rel) (paper eqs. 11-12).
+//
+// Mechanics (paper 2.2.2): the humerus set is fixed; the forearm set (all insertions) is carried
+// by the rigid hinge with the forearm's mass; muscles touch the bone capsules through frictionless
+// penalty contact; the paper's two elastic bands (E 100 MPa, ν 0.3, 1 mm) over biceps and
+// brachioradialis become linear springs from mid-belly surface nodes to the nearest bone, k = E A/L.
+// Angles are elbow angles Θ in degrees (Θ = Θ_ini + θ_hinge, positive = flexion).
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "fe_backend/arm/arm_model.hpp"
+#include "fe_backend/backend.hpp"
+#include "fe_backend/fe/problem.hpp"
+#include "fe_backend/fe/solver.hpp"
+
+namespace prestretch::arm {
+
+// Design pre-stretches by muscle key (an, bi, ba, br, tr).
+using Prestretch = std::map<std::string, double>;
+
+struct ProtocolOptions {
+  fe::SolverOptions solver;                      // Newton tolerances, cut-back (callbacks unused)
+  int increments = 4;                            // initial increments per load step
+  Eigen::Vector3d gravity{0.0, -9810.0, 0.0};    // mm/s²: humerus vertical, gravity along −y
+  // Penalty contact with the bone capsules: k_c per node (N/mm). The penetration is f/k_c; the
+  // largest nodal contact force of the coarse arm at LS-4/LS-6 is a few N, so 100 N/mm keeps it
+  // well below the 0.2 mm goal without stiffening Newton (docs/arm.md).
+  bool contact = true;
+  double contact_stiffness = 100.0;
+  // The elastic bands: modulus (MPa), thickness and width (mm) of each band; springs from
+  // `band_nodes` mid-belly surface nodes of biceps and brachioradialis to the nearest bone.
+  bool bands = true;
+  double band_modulus = 100.0, band_thickness = 1.0, band_width = 10.0;
+  int band_nodes = 8;
+  double lower_bound = 0.05, upper_bound = 0.45;   // paper Table 5
+  // Free-hinge steps: the loads are ramped with the hinge held, then the hinge is released and
+  // followed in angle mode, in the direction the out-of-balance moment turns it, to the first
+  // angle where the reaction equals the applied moment (stepping, then Illinois regula falsi).
+  // The forearm's passive stiffness is tiny next to gravity (a few N·mm/deg), so a Newton step on
+  // θ in moment mode overshoots by tens of degrees and inverts elements; the angle-controlled
+  // search always solves a well-posed problem. Elbow stops as the yardstick (olecranon, paper
+  // 2.3.1): a stiff rotational spring outside [theta_min_deg, theta_max_deg].
+  double search_step_deg = 4.0, max_search_step_deg = 12.0;
+  double moment_tolerance = 1e-5;    // relative to max(|M|, forearm weight moment, 100 N·mm)
+  double theta_min_deg = -10.0, theta_max_deg = 150.0;
+  double stop_stiffness_Nmm_per_rad = 1e5;
+  double search_min_deg = -60.0, search_max_deg = 200.0;   // no equilibrium in between: failed
+};
+
+struct StepRecord {
+  std::string name;
+  bool converged = false;
+  double theta_deg = 0.0;                        // elbow angle at the end of the step
+  double hinge_moment_Nmm = 0.0;                 // applied (moment mode) or reaction (LS-2)
+  std::map<std::string, double> force_N;         // per muscle key: |force through the insertion|
+  int newton_iterations = 0, increments = 0, failed_increments = 0;
+  int angle_solves = 0;                          // FE solves of the equilibrium search
+  double max_penetration_mm = 0.0;               // over the step's converged increments
+  std::string deepest_contact;                   // capsule of the largest penetration
+  double wall_seconds = 0.0;
+  std::string message;                           // failure report
+  nlohmann::json to_json() const;
+};
+
+struct ProtocolSummary {
+  bool converged = false;
+  std::string failed_step, message;
+  double theta_ini = 0, theta_ls1 = 0, elbow_moment_Nmm = 0, theta_ls3 = 0, theta_ex = 0, theta_fl = 0;
+  double flexion = 0, extension = 0, rom = 0, r = 0;
+  std::vector<StepRecord> steps;
+  int num_nodes = 0, num_tets = 0, num_equations = 0;
+  double wall_seconds = 0.0;
+  nlohmann::json to_json() const;          // the `arm run` result keys
+  std::string report() const;              // a table for the terminal
+  // theta_*, M_E, flexion, extension, rom, r, F_<key>_ls4, F_<key>_ls6.
+  fe_backend::NamedValues responses() const;
+};
+
+// Throws std::invalid_argument (before any solve) for a key that is not a muscle of the model, a
+// muscle without a value, or a value outside [lower_bound, upper_bound].
+void validate_prestretch(const ArmModel& model, const Prestretch& prestretch,
+                         const ProtocolOptions& options = {});
+
+// "an=0.41,bi=0.15,..." → map; throws naming the malformed item.
+Prestretch parse_prestretch(const std::string& text);
+
+// The FE problem of the arm without load steps: regions of Table 2 with the fibre field, humerus
+// fixed, hinge with the forearm, contact capsules, band springs.
+fe::Problem arm_problem(const ArmModel& model, const ProtocolOptions& options);
+
+// Region targets of one muscle: pre-stretch of Table 4 (tendon, transition) or the design value
+// (belly), and activation α.
+std::map<std::string, fe::FibreLoad> muscle_loads(const MusclePart& muscle, double belly_prestretch,
+                                                  double activation);
+
+// A running simulation of the arm: load steps are applied one after another, continuing the
+// state, each reported with the elbow angle, muscle forces and contact penetration.
+class ArmSimulation {
+ public:
+  ArmSimulation(const ArmModel& model, const Prestretch& prestretch, const ProtocolOptions& options);
+  ~ArmSimulation();
+  ArmSimulation(const ArmSimulation&) = delete;
+  ArmSimulation& operator=(const ArmSimulation&) = delete;
+
+  // Pre-stretch in all regions (LS-1), moment 0.
+  StepRecord prestretch_step();
+  // The hinge driven to Θ (deg) in angle mode (LS-2); the reaction is in hinge_moment_Nmm.
+  StepRecord angle_step(const std::string& name, double theta_deg);
+  // Keep the moment M (N·mm) and optionally switch gravity on and set activations by muscle key;
+  // the arm then moves to its equilibrium (ProtocolOptions, free-hinge steps).
+  StepRecord load_step(const std::string& name, double moment_Nmm, bool gravity,
+                       const std::map<std::string, double>& activation);
+  // Elbow-stop moment (N·mm, the derivative of the stop energy) at elbow angle Θ (deg).
+  double stop_moment(double theta_deg) const;
+
+  double theta_deg() const;
+  int num_equations() const;
+  const fe::State& state() const;
+  const fe::Problem& problem() const;
+  const ArmModel& model() const { return model_; }
+  // Writes one VTU per call (deformed coordinates, displacement, fibre, λ_C, region) to a series.
+  void write_vtu(const std::string& directory, double time);
+
+ private:
+  StepRecord run(fe::LoadStep step);
+  StepRecord equilibrium(fe::LoadStep loads, double moment_Nmm);
+  struct Impl;
+  const ArmModel& model_;
+  Prestretch prestretch_;
+  ProtocolOptions options_;
+  Impl* impl_ = nullptr;
+};
+
+// LS-1 … LS-7. Never throws for a non-converging step (reported failed, with the step and reason);
+// throws std::invalid_argument for bad pre-stretches before any solve. With a non-empty
+// vtu_directory it writes a VTU series (one file per load step).
+ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch,
+                             const ProtocolOptions& options = {}, const std::string& vtu_directory = "");
+
+}  // namespace prestretch::arm
