@@ -31,6 +31,7 @@ void register_study(CLI::App& app) {
     options.analysis = !run_args->no_analysis;
     options.progress = run_args->quiet ? 0 : -1;
     const auto summary = study::run_study(def, options);
+    if (summary.worker) return;  // an MPI worker rank: rank 0 reports
     if (run_args->json) std::cout << summary.to_json().dump(2) << "\n";
     else std::cout << summary.report();
   });

@@ -325,6 +325,35 @@ ReportSummary write_report(const fs::path& output_dir, const StudyDefinition& de
     write(rdir / "near_optimal.csv", n.str());
   }
 
+  // Per-load-step rotation θ of the verified optimum (paper Figs. 15-16), when the backend
+  // reports steps in its diagnostics ({"steps": [{"name": .., "theta": ..}, ...]}, the arm models).
+  if (!a.verification.empty()) {
+    const auto& v = a.verification.back();
+    for (const auto& p : points)
+      if (p.id == v.point_id && p.diagnostics.is_object() && p.diagnostics.contains("steps") &&
+          p.diagnostics["steps"].is_array()) {
+        std::ostringstream c;
+        c << "step,name,theta_deg\n";
+        int k = 0;
+        for (const auto& st : p.diagnostics["steps"]) {
+          if (!st.is_object() || !st.contains("theta") || !st["theta"].is_number()) continue;
+          c << ++k << "," << csv_field(st.value("name", std::string("step ") + std::to_string(k))) << ","
+            << num(st["theta"].get<double>()) << "\n";
+        }
+        if (k == 0) break;
+        write(rdir / "steps.csv", c.str());
+        std::ostringstream g;
+        g << "set terminal pngcairo size 720,480\nset output 'steps.png'\nset datafile separator ','\n"
+          << "set datafile columnheaders\nset grid\nset title 'elbow angle per load step at the optimum (point "
+          << p.id << ")'\nset ylabel 'theta (deg)'\nset xtics rotate by -30\n"
+          << "plot 'steps.csv' using 1:3:xtic(2) with linespoints lw 2 pt 7 notitle\n";
+        write(rdir / "steps.gp", g.str());
+        plots.push_back("steps.gp");
+        images.push_back("steps.png");
+        break;
+      }
+  }
+
   // PNGs
   std::vector<std::string> made;
   for (std::size_t k = 0; k < plots.size(); ++k) {
@@ -434,6 +463,8 @@ ReportSummary write_report(const fs::path& output_dir, const StudyDefinition& de
   h << "<h2>Response curves and objective maps (paper Figs. 7–9)</h2>\n";
   img("curves_");
   img("map_");
+  if (std::find(made.begin(), made.end(), "steps.png") != made.end())
+    h << "<h2>Load steps at the optimum (paper Figs. 15–16)</h2>\n<img src=\"report/steps.png\" alt=\"steps\">\n";
   if (n_failed > 0) {
     h << "<h2>Failed points (excluded from the fit)</h2>\n<table><tr><th>id</th><th>stage</th><th>attempts</th>"
          "<th>reason</th></tr>\n";

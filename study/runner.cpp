@@ -18,6 +18,8 @@
 #include "doe/table.hpp"
 #include "fe_backend/command.hpp"
 #include "study/analysis.hpp"
+#include "study/distributed.hpp"
+#include <deque>
 
 namespace prestretch::study {
 namespace fs = std::filesystem;
@@ -247,6 +249,59 @@ EvaluationSummary evaluate_points(Store& store, const PreparedStudy& study, cons
   std::atomic<int> evaluated{0}, done{0}, failed{0};
   std::mutex error_mutex;
   std::string error;
+  auto check_responses = [&](Evaluation& ev) {
+    for (const auto& r : study.definition.responses)
+      if (ev.status == fe_backend::Status::ok && (!ev.responses.count(r) || !std::isfinite(ev.responses.at(r)))) {
+        ev.status = fe_backend::Status::failed;
+        ev.message = "response '" + r + "' missing or not finite";
+      }
+  };
+  if (options.cluster && options.cluster->distributed()) {
+    // Rank 0 hands out one point per idle worker rank and commits each result as it arrives.
+    struct Item {
+      std::int64_t id;
+      NamedValues values;
+      int attempts;
+    };
+    std::deque<Item> queue;
+    for (const auto id : ids)
+      if (const auto rec = store.point(id)) queue.push_back({rec->id, rec->values, rec->attempts});
+    std::vector<int> idle;
+    for (int w = options.cluster->size() - 1; w >= 1; --w) idle.push_back(w);
+    std::map<std::int64_t, Item> in_flight;
+    while (!queue.empty() || !in_flight.empty()) {
+      while (!idle.empty() && !queue.empty()) {
+        Item item = queue.front();
+        queue.pop_front();
+        const int w = idle.back();
+        idle.pop_back();
+        store.mark_running(item.id, host + "/rank" + std::to_string(w));
+        options.cluster->send_point(w, item.id, item.values);
+        in_flight.emplace(item.id, item);
+      }
+      auto result = options.cluster->receive_result();
+      idle.push_back(result.worker);
+      auto it = in_flight.find(result.id);
+      if (it == in_flight.end()) continue;
+      Item item = it->second;
+      in_flight.erase(it);
+      ++item.attempts;
+      check_responses(result.evaluation);
+      store.finish(item.id, result.evaluation, result.host);
+      ++evaluated;
+      const bool ok = result.evaluation.status == fe_backend::Status::ok;
+      const bool last = ok || item.attempts >= max_attempts;
+      progress.finished(item.id, result.evaluation, item.attempts, last);
+      if (ok) ++done;
+      else if (last) ++failed;
+      else queue.push_back(item);
+    }
+    summary.evaluated = evaluated;
+    summary.done = done;
+    summary.failed = failed;
+    summary.seconds = seconds_since(t0);
+    return summary;
+  }
   auto work = [&]() {
     try {
       auto backend = study.make_backend();
@@ -266,11 +321,7 @@ EvaluationSummary evaluate_points(Store& store, const PreparedStudy& study, cons
             ev.status = fe_backend::Status::failed;
             ev.message = std::string("backend threw: ") + e.what();
           }
-          for (const auto& r : study.definition.responses)
-            if (ev.status == fe_backend::Status::ok && (!ev.responses.count(r) || !std::isfinite(ev.responses.at(r)))) {
-              ev.status = fe_backend::Status::failed;
-              ev.message = "response '" + r + "' missing or not finite";
-            }
+          check_responses(ev);
           store.finish(rec->id, ev, host);
           ++evaluated;
           const bool ok = ev.status == fe_backend::Status::ok;
@@ -310,8 +361,27 @@ std::vector<std::int64_t> runnable_ids(const Store& store, int max_attempts) {
   return ids;
 }
 
-RunSummary run_study(const StudyDefinition& definition, const RunOptions& options) {
+RunSummary run_study(const StudyDefinition& definition, const RunOptions& run_options) {
   const auto t0 = std::chrono::steady_clock::now();
+  // Under mpirun: ranks > 0 only evaluate what rank 0 sends them; the destructor of the cluster
+  // (also on an exception of rank 0) stops them and finalizes MPI.
+  const auto cluster = Cluster::join();
+  if (cluster->rank() > 0) {
+    RunSummary worker;
+    worker.worker = true;
+    worker.ranks = cluster->size();
+    std::function<std::unique_ptr<Backend>()> make;
+    try {
+      make = prepare(definition).make_backend;
+    } catch (const std::exception& e) {
+      const std::string msg = e.what();
+      make = [msg]() -> std::unique_ptr<Backend> { throw std::runtime_error(msg); };
+    }
+    cluster->serve(make);
+    return worker;
+  }
+  RunOptions options = run_options;
+  if (cluster->distributed()) options.cluster = cluster.get();
   const PreparedStudy study = prepare(definition);
   const auto& def = study.definition;
   std::error_code ec;
@@ -329,12 +399,14 @@ RunSummary run_study(const StudyDefinition& definition, const RunOptions& option
   insert_design(store, def);
   int jobs = options.jobs > 0 ? options.jobs : def.run.jobs;
   if (jobs <= 0) jobs = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  if (cluster->distributed()) jobs = cluster->size() - 1;
   summary.jobs = jobs;
+  summary.ranks = cluster->size();
   const auto ids = runnable_ids(store, def.run.max_attempts);
   std::ostream& log = options.log ? *options.log : std::cerr;
   if (options.progress != 0 && !ids.empty())
-    log << "study " << def.name << ": evaluating " << ids.size() << " points with " << jobs << " worker"
-        << (jobs > 1 ? "s" : "") << (summary.interrupted ? " (" + std::to_string(summary.interrupted) + " interrupted, redone)" : "")
+    log << "study " << def.name << ": evaluating " << ids.size() << " points with " << jobs
+        << (cluster->distributed() ? " MPI worker rank" : " worker") << (jobs > 1 ? "s" : "") << (summary.interrupted ? " (" + std::to_string(summary.interrupted) + " interrupted, redone)" : "")
         << "\n";
   summary.evaluated = evaluate_points(store, study, ids, jobs, options).evaluated;
   if (options.analysis) {
@@ -355,7 +427,8 @@ RunSummary run_study(const StudyDefinition& definition, const RunOptions& option
 std::string RunSummary::report() const {
   std::ostringstream s;
   s << "study " << fingerprint << ": " << done << " done, " << failed << " failed, " << pending << " pending of "
-    << total << " points; " << evaluated << " evaluations this run with " << jobs << " jobs";
+    << total << " points; " << evaluated << " evaluations this run with " << jobs
+    << (ranks > 1 ? " MPI worker ranks" : " jobs");
   if (interrupted) s << " (" << interrupted << " interrupted points redone)";
   char buf[48];
   std::snprintf(buf, sizeof buf, " in %.2f s\n", seconds);
@@ -367,7 +440,7 @@ std::string RunSummary::report() const {
 nlohmann::json RunSummary::to_json() const {
   return {{"fingerprint", fingerprint}, {"total", total}, {"done", done}, {"failed", failed},
           {"pending", pending}, {"interrupted", interrupted}, {"evaluated", evaluated},
-          {"jobs", jobs}, {"seconds", seconds}, {"warnings", warnings}};
+          {"jobs", jobs}, {"ranks", ranks}, {"seconds", seconds}, {"warnings", warnings}};
 }
 
 StatusSummary study_status(const fs::path& output_dir) {

@@ -22,11 +22,15 @@
 
 namespace prestretch::study {
 
+class Cluster;  // study/distributed.hpp
+
 struct RunOptions {
   int jobs = 0;            // 0: study file's run.jobs, then the number of cores
   bool analysis = true;    // fit, optimize, verify, report after the evaluations
   int progress = -1;       // -1: a live bar when stderr is a terminal, else log lines; 0: quiet; 1: log lines
   std::ostream* log = nullptr;  // where progress goes (default std::cerr)
+  // Set by run_study under mpirun: evaluations go to the worker ranks instead of local threads.
+  Cluster* cluster = nullptr;
 };
 
 struct EvaluationSummary {
@@ -40,7 +44,9 @@ struct RunSummary {
   int total = 0, done = 0, failed = 0, pending = 0;
   int interrupted = 0;  // points reset from running to pending at the start
   int evaluated = 0;    // evaluations this run
-  int jobs = 1;
+  int jobs = 1;        // local worker threads, or MPI worker ranks
+  int ranks = 1;       // MPI ranks (1: a local run)
+  bool worker = false; // this process was an MPI worker rank (rank > 0): it holds no results
   double seconds = 0.0;
   std::vector<std::string> warnings;
   std::string report() const;

@@ -63,3 +63,4 @@ prestretch_test(test_study_end_to_end SOURCES test_study_end_to_end.cpp LIBS pre
 prestretch_cli_test(test_study_cli test_study_cli.sh)
 prestretch_cli_test(test_study_resume test_study_resume.sh)
 prestretch_cli_test(test_study_calculix test_study_calculix.sh)
+prestretch_cli_test(test_study_mpi test_study_mpi.sh)
