@@ -57,7 +57,7 @@ Eigen::MatrixXd read_existing(const std::string& path, const std::vector<doe::Va
     for (Eigen::Index k = 0; k < x.cols(); ++k) {
       const auto& v = variables[static_cast<std::size_t>(k)];
       if (x(i, k) < v.lower || x(i, k) > v.upper) {
-        const int line = i < static_cast<Eigen::Index>(table.row_lines.size()) ? table.row_lines[i] : static_cast<int>(i + 2);
+        const int line = table.row_lines[static_cast<std::size_t>(i)];
         char buf[256];
         std::snprintf(buf, sizeof buf, ": %s = %.17g is outside the bounds [%.17g, %.17g]", v.name.c_str(), x(i, k),
                       v.lower, v.upper);
@@ -106,7 +106,7 @@ void run_doe(const DoeArgs& a) {
   } else {
     physical = doe::to_physical(doe::generate(static_cast<int>(variables.size()), options, want_summary), variables);
   }
-  doe::write_csv(a.out, doe::Table{doe::names(variables), physical, {}});
+  doe::write_csv(a.out, doe::Table{doe::names(variables), physical});
   if (a.verbose) std::cerr << summary.report() << "wrote " << a.out << " (" << physical.rows() << " points)\n";
   if (a.metrics) {
     nlohmann::json j;

@@ -1,6 +1,7 @@
 #include "doe/metrics.hpp"
 
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <sstream>
 #include <stdexcept>
@@ -13,6 +14,20 @@ std::string Metrics::report() const {
   out.precision(6);
   out << "min_distance " << min_distance << "  phi_p " << phi_p << "  cd2 " << cd2;
   return out.str();
+}
+
+namespace {
+std::string json_number(double v) {
+  if (!std::isfinite(v)) return "null";
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
+}
+}  // namespace
+
+std::string Metrics::to_json() const {
+  return "{\"min_distance\": " + json_number(min_distance) + ", \"phi_p\": " + json_number(phi_p) +
+         ", \"cd2\": " + json_number(cd2) + "}";
 }
 
 double min_distance(const Eigen::MatrixXd& x) {

@@ -15,7 +15,8 @@ struct Metrics {
   // eq. 5.1b; scipy.stats.qmc.discrepancy(method="CD") returns its square). Smaller is better.
   double cd2 = 0.0;
 
-  std::string report() const;  // "min_distance 0.41 phi_p 2.6 cd2 0.03"
+  std::string report() const;   // "min_distance 0.41  phi_p 2.6  cd2 0.03"
+  std::string to_json() const;  // {"min_distance": .., "phi_p": .., "cd2": ..}; non-finite -> null
 };
 
 // Needs at least two points for min_distance and phi_p (one point gives +inf and 0).

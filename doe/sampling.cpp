@@ -46,6 +46,13 @@ void check_points(int points, const char* what) {
                                 std::to_string(points) + ")");
 }
 
+void check_optimized_size(int total) {
+  if (total > kMaxOptimizedPoints)
+    throw std::invalid_argument("maximin-lhs optimizes at most " + std::to_string(kMaxOptimizedPoints) +
+                                " points in all (got " + std::to_string(total) +
+                                "); use lhs or sobol for larger designs");
+}
+
 void check_common(const Options& o) {
   if (!(o.phi_p_exponent > 0) || !std::isfinite(o.phi_p_exponent))
     throw std::invalid_argument("phi_p exponent must be a positive number (got " + std::to_string(o.phi_p_exponent) + ")");
@@ -303,6 +310,19 @@ std::string Summary::report() const {
   return out.str();
 }
 
+std::string Summary::to_json() const {
+  std::ostringstream out;
+  out.precision(17);
+  out << "{\"method\": \"" << to_string(method) << "\", \"dimensions\": " << dimensions
+      << ", \"existing_points\": " << existing_points << ", \"new_points\": " << new_points
+      << ", \"phi_p_exponent\": " << phi_p_exponent << ", \"start\": " << start.to_json()
+      << ", \"metrics\": " << metrics.to_json() << ", \"iterations\": " << iterations
+      << ", \"exchanges_tried\": " << exchanges_tried << ", \"exchanges_accepted\": " << exchanges_accepted
+      << ", \"polish_exchanges\": " << polish_exchanges << ", \"seconds\": " << seconds
+      << ", \"time_limit_reached\": " << (time_limit_reached ? "true" : "false") << "}";
+  return out.str();
+}
+
 Eigen::MatrixXd random_lhs(int points, int dimensions, std::uint64_t seed) {
   check_points(points, "lhs");
   if (dimensions < 1) throw std::invalid_argument("lhs: dimensions must be at least 1");
@@ -393,6 +413,7 @@ Eigen::MatrixXd generate(int dimensions, const Options& o, Summary* summary) {
       break;
     }
     case Method::maximin_lhs: {
+      check_optimized_size(o.points);
       std::mt19937_64 rng(o.seed);
       const int n = o.points;
       PhiPEvaluator ev(centred_lhs_levels(n, dimensions, rng), o.phi_p_exponent);
@@ -447,6 +468,7 @@ Eigen::MatrixXd augment(const Eigen::MatrixXd& existing, const Options& o, Summa
     fill_summary(summary, o, d, n0, design, design, t0);
     return design;
   }
+  check_optimized_size(n0 + m);
   std::mt19937_64 rng(o.seed);
   // New points on the centres of an m-stratum Latin hypercube; ESE exchanges keep that.
   design.bottomRows(m) = ((centred_lhs_levels(m, d, rng).array() + 0.5) / m).matrix();

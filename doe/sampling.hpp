@@ -12,6 +12,9 @@
 
 namespace prestretch::doe {
 
+// Largest design maximin-lhs / augment() optimize (memory and time grow as n^2).
+inline constexpr int kMaxOptimizedPoints = 5000;
+
 enum class Method { maximin_lhs, lhs, sobol, halton, full_factorial };
 
 // "maximin-lhs", "lhs", "sobol", "halton", "full-factorial"; anything else throws
@@ -59,11 +62,14 @@ struct Summary {
   bool time_limit_reached = false;
 
   std::string report() const;
+  // One JSON object: method, counts, start and final metrics, iterations, seconds, ...
+  std::string to_json() const;
 };
 
 // n x d design in the unit cube. Throws std::invalid_argument for dimensions < 1, points < 1,
 // a non-positive exponent or time limit, a full factorial whose points are not L^d.
 // Summary metrics cost O(n^2 d): they are computed only when a Summary is requested.
+// maximin-lhs keeps two n x n matrices: it accepts at most kMaxOptimizedPoints points.
 Eigen::MatrixXd generate(int dimensions, const Options& options, Summary* summary = nullptr);
 
 // The rows of existing_unit unchanged (bit for bit), followed by options.points new rows that

@@ -13,7 +13,7 @@ namespace prestretch::doe {
 struct Table {
   std::vector<std::string> columns;
   Eigen::MatrixXd values;  // rows x columns.size()
-  std::vector<int> row_lines;  // 1-based source line of each row (filled by read_csv), may be empty
+  std::vector<int> row_lines = {};  // 1-based source line of each row (filled by read_csv), may be empty
 
   // Index of the named column; throws std::invalid_argument listing the columns there are.
   Eigen::Index column(std::string_view name) const;

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <random>
 #include <set>
@@ -410,4 +411,22 @@ TEST(DoeSampling, BadInputGivesClearErrors) {
   existing(1, 1) = 0.5;
   o.method = doe::Method::sobol;
   EXPECT_THROW(doe::augment(existing, o), std::invalid_argument);
+  o.method = doe::Method::maximin_lhs;
+  o.points = doe::kMaxOptimizedPoints + 1;
+  EXPECT_THROW(doe::generate(2, o), std::invalid_argument);
+}
+
+TEST(DoeSampling, SummaryPrintsItself) {
+  doe::Summary s;
+  doe::generate(2, maximin(10, 5), &s);
+  const auto json = s.to_json();
+  for (const char* key : {"\"method\": \"maximin-lhs\"", "\"start\": {\"min_distance\"", "\"iterations\": 5",
+                          "\"time_limit_reached\": false"})
+    EXPECT_NE(json.find(key), std::string::npos) << json;
+  char expected[64];
+  std::snprintf(expected, sizeof expected, "\"cd2\": %.17g}", s.metrics.cd2);
+  EXPECT_NE(json.find(expected), std::string::npos) << json;
+  EXPECT_NE(s.report().find("ESE (p = 50): 5 iterations"), std::string::npos) << s.report();
+  doe::Metrics single = doe::design_metrics(Eigen::MatrixXd::Constant(1, 2, 0.5));
+  EXPECT_NE(single.to_json().find("\"min_distance\": null"), std::string::npos);  // one point: no pair
 }
