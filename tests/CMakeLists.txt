@@ -37,6 +37,9 @@ prestretch_test(test_sobol SOURCES test_sobol.cpp LIBS prestretch::sensitivity p
 prestretch_test(test_optimizer SOURCES test_optimizer.cpp LIBS prestretch::optimizer)
 prestretch_cli_test(cli_sobol cli_sobol.sh)
 prestretch_cli_test(cli_optimize cli_optimize.sh)
+# The main job's example runs end to end (DOE -> RBF -> Sobol -> SLSQP).
+add_test(NAME example_ishigami COMMAND prestretch_example_ishigami)
+set_tests_properties(example_ishigami PROPERTIES PASS_REGULAR_EXPRESSION "F_FM = " LABELS example)
 
 # --- fe core ---
 prestretch_test(test_fe_solver SOURCES test_fe_solver.cpp LIBS prestretch::fe)

@@ -41,7 +41,18 @@ chmod +x "$tmp/prog.sh"
 sb=$(awk '/"first": \[/{f=1; n=0; next} f&&/\]/{f=0} f{n++; if(n==2){gsub(/[ ,]/,""); print}}' "$tmp/b.json")
 awk -v s="$sb" 'BEGIN{exit !(s > 0.79 && s < 0.81)}' || fail "S_b = $sb, expected 0.8"
 
-# 3. Bad input.
+# 3. Model backend: an RBF fitted (prestretch fit) to y = a + 2 b on a 6 x 6 grid reproduces it
+#    exactly (linear tail), so S_b = 0.8 again.
+awk 'BEGIN{print "a,b,y"; for(i=0;i<6;i++) for(j=0;j<6;j++){a=i/5; b=j/5; printf "%.17g,%.17g,%.17g\n", a, b, a+2*b}}' \
+  >"$tmp/samples.csv"
+"$exe" fit "$tmp/samples.csv" --response y --out "$tmp/model.json" >"$tmp/fit.log" 2>&1 || fail "fit failed"
+"$exe" sobol --backend model:"$tmp/model.json" --samples 4096 --out "$tmp/m.json" >"$tmp/log" 2>&1 ||
+  fail "model sobol failed: $(cat "$tmp/log")"
+sm=$(awk '/"first": \[/{f=1; n=0; next} f&&/\]/{f=0} f{n++; if(n==2){gsub(/[ ,]/,""); print}}' "$tmp/m.json")
+awk -v s="$sm" 'BEGIN{exit !(s > 0.79 && s < 0.81)}' || fail "model S_b = $sm, expected 0.8"
+rm -f "$tmp/model.json"
+
+# 4. Bad input.
 expect_error "unknown backend" sobol --backend abaqus:x --samples 1000 --out "$tmp/out.json"
 expect_error "analytic:ishigami" sobol --backend abaqus:x --samples 1000 --out "$tmp/out.json"
 expect_error "unknown analytic function 'rosen'" sobol --backend analytic:rosen --samples 1000 --out "$tmp/out.json"
