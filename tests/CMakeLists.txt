@@ -57,6 +57,8 @@ prestretch_test(test_line_of_action SOURCES test_line_of_action.cpp LIBS prestre
 
 # --- arm ---
 prestretch_test(test_arm_contact SOURCES test_arm_contact.cpp LIBS prestretch::fe)
+prestretch_test(test_arm_geometry SOURCES test_arm_geometry.cpp LIBS prestretch::arm)
+prestretch_test(test_arm_geometry_fine SOURCES test_arm_geometry_fine.cpp LIBS prestretch::arm LABELS slow)
 
 # --- study ---
 prestretch_test(test_study_file SOURCES test_study_file.cpp LIBS prestretch::study)
