@@ -343,8 +343,12 @@ TEST(ArmFiles, WritesFilesThatParseAndRoundTripThroughGmsh) {
   const auto& m = coarse();
   const fs::path dir = temp_dir("files");
   arm::write_arm_files(m, dir);
-  for (const char* f : {"arm_muscles.vtu", "arm_bones.vtp", "arm.msh", "tet_counts.txt", "tet_counts.json"})
+  for (const char* f : {"arm_muscles.vtu", "arm_bones.vtp", "arm.msh", "tet_counts.txt", "tet_counts.json", "arm_model.json"})
     EXPECT_TRUE(fs::exists(dir / f)) << f;
+  const auto model_file = nlohmann::json::parse(read_text(dir / "arm_model.json"));
+  EXPECT_EQ(model_file["forearm_nodes"].get<std::vector<int>>(), m.mesh.node_set("forearm"));
+  EXPECT_EQ(model_file["bones"].size(), m.humerus.size() + m.forearm.size());
+  EXPECT_DOUBLE_EQ(model_file["hinge_axis"][2].get<double>(), m.hinge_axis.z());
   // JSON table: per-muscle counts add up to the mesh.
   const auto j = nlohmann::json::parse(read_text(dir / "tet_counts.json"));
   ASSERT_EQ(j["muscles"].size(), 5u);

@@ -309,6 +309,32 @@ void write_arm_files(const ArmModel& model, const std::filesystem::path& dir) {
   doe::write_file_atomic(dir / "arm.msh", gmsh_text(mesh));
   doe::write_file_atomic(dir / "tet_counts.txt", tet_count_table(model));
   doe::write_file_atomic(dir / "tet_counts.json", tet_count_json(model).dump(2) + "\n");
+  doe::write_file_atomic(dir / "arm_model.json", model_json(model).dump(2) + "\n");
+}
+
+nlohmann::json model_json(const ArmModel& model) {
+  auto vec = [](const Eigen::Vector3d& v) { return nlohmann::json::array({v.x(), v.y(), v.z()}); };
+  nlohmann::json bones = nlohmann::json::array();
+  for (const auto& c : model.humerus)
+    bones.push_back({{"name", c.name}, {"bone", "humerus"}, {"a", vec(c.a)}, {"b", vec(c.b)}, {"radius", c.radius}});
+  for (const auto& c : model.forearm)
+    bones.push_back({{"name", c.name}, {"bone", "forearm"}, {"a", vec(c.a)}, {"b", vec(c.b)}, {"radius", c.radius}});
+  nlohmann::json muscles = nlohmann::json::array();
+  for (const auto& m : model.muscles)
+    muscles.push_back({{"name", m.name}, {"key", m.key}, {"role", m.role == MuscleRole::flexor ? "flexor" : "extensor"},
+                       {"tendon_prestretch", m.tendon_prestretch}, {"transition_prestretch", m.transition_prestretch}});
+  const auto forearm = model.mesh.node_sets.find(model.forearm_set);
+  return {{"units", "mm, t, s"},
+          {"hinge_point", vec(model.hinge_point)},
+          {"hinge_axis", vec(model.hinge_axis)},
+          {"theta_ini_deg", model.theta_ini_deg},
+          {"forearm_mass_t", model.forearm_mass_t},
+          {"forearm_centre_of_mass", vec(model.forearm_centre_of_mass)},
+          {"bones", bones},
+          {"muscles", muscles},
+          {"forearm_nodes", forearm != model.mesh.node_sets.end() ? forearm->second : std::vector<int>{}},
+          {"num_nodes", model.mesh.num_nodes()},
+          {"num_tets", model.mesh.num_tets()}};
 }
 
 }  // namespace prestretch::arm

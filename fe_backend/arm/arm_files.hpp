@@ -9,6 +9,8 @@
 //                     per node set (origin/insertion/surface faces, humerus, forearm); read_arm
 //                     reads it back
 //   tet_counts.txt    the count table as text; tet_counts.json the same as JSON
+//   arm_model.json    hinge point and axis, Θ_ini, forearm mass and centre of mass, bone
+//                     capsules, muscles, and the forearm node indices (for post-processing)
 #include <Eigen/Dense>
 #include <array>
 #include <filesystem>
@@ -27,6 +29,9 @@ void write_arm_files(const ArmModel& model, const std::filesystem::path& dir);
 // Per muscle: tets, nodes, and the tets of its tendons, transition zones and belly; a total row.
 std::string tet_count_table(const ArmModel& model);
 nlohmann::json tet_count_json(const ArmModel& model);
+
+// The non-mesh data of the model (arm_model.json).
+nlohmann::json model_json(const ArmModel& model);
 
 // The mesh as Gmsh 4.1 ASCII (text of arm.msh): regions as volume physical groups; face sets
 // as surface physical groups (a triangle shared by several sets is written once, in an entity
