@@ -509,7 +509,12 @@ template <int D>
 
 // An AVX2 clone is picked at load time where the CPU has it. No FMA in either clone, and the
 // vectorisation is across points (no reassociation), so every clone rounds identically.
-[[gnu::target_clones("avx2", "default")]] void mq_block(const double* V, Eigen::Index ld, Eigen::Index k,
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define PRESTRETCH_RBF_CLONES [[gnu::target_clones("avx2", "default")]]
+#else
+#define PRESTRETCH_RBF_CLONES
+#endif
+PRESTRETCH_RBF_CLONES void mq_block(const double* V, Eigen::Index ld, Eigen::Index k,
                                                          Eigen::Index d, const double* C, Eigen::Index n,
                                                          const double* w, double c2, double* acc, double* r2) {
   switch (d) {
