@@ -37,7 +37,7 @@ x1 = { lower = -3.14, upper = 3.14 }
 x2 = [-3, 3]
 
 [doe]
-method = "olhs"
+method = "maximin-lhs"
 points = 80
 seed = 7
 
@@ -114,6 +114,8 @@ TEST(StudyFile, ErrorsNameFileLineAndKey) {
                "unknown key 'oprimizer'");
   expect_error("[doe]\npoints = 10\n[backend]\ntype='analytic'\nfunction='ishigami'\n[verification]\ntolerance = -1\n",
                7, "must be positive");
+  expect_error("[doe]\npoints = 10\nmethod = 'olhs'\n[backend]\ntype='analytic'\nfunction='ishigami'\n", 3,
+               "unknown DOE method 'olhs'");
   // TOML syntax errors carry the parser's position.
   expect_error("[doe]\npoints = 10\nseed = = 3\n", 3, "");
 }
