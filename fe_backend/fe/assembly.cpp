@@ -298,9 +298,19 @@ void Assembler::add_block(int a, int b, const Eigen::Matrix3d& block, const Eige
                           UpperMatrix& K) const {
   const bool ca = carried_[a], cb = carried_[b];
   if (!ca && !cb) {
+    const int i0 = equation_[3 * a];
+    // Fast path: the three dofs of a are free, so their rows are consecutive in every column.
+    const bool a_free = i0 >= 0 && equation_[3 * a + 1] == i0 + 1 && equation_[3 * a + 2] == i0 + 2;
     for (int s = 0; s < 3; ++s) {
       const int j = equation_[3 * b + s];
       if (j < 0) continue;
+      if (a_free && i0 + 2 <= j) {
+        const int p = K.find(i0, j);
+        K.values[p] += block(0, s);
+        K.values[p + 1] += block(1, s);
+        K.values[p + 2] += block(2, s);
+        continue;
+      }
       for (int r = 0; r < 3; ++r) {
         const int i = equation_[3 * a + r];
         if (i < 0 || i > j) continue;

@@ -1,0 +1,115 @@
+// bench_fe: the spindle muscle under a 10-increment activation ramp (belly fibres pre-stretched by
+// 0.1, then α 0 -> 1 with both tendon ends held), at several mesh sizes. Prints, per size, the time
+// per Newton iteration split into assembly / factorization / solve, Newton iterations per
+// increment, the whole solve time and the peak resident memory (VmHWM).
+//   bench_fe                  5k, 50k and 200k tets
+//   bench_fe 5000 50000       chosen target tet counts
+#include <sys/resource.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "fe_backend/fe/solver.hpp"
+
+using namespace prestretch::fe;
+
+namespace {
+
+double cpu_seconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_utime.tv_sec + 1e-6 * u.ru_utime.tv_usec + u.ru_stime.tv_sec + 1e-6 * u.ru_stime.tv_usec;
+}
+
+long peak_rss_kb() {
+  std::ifstream in("/proc/self/status");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("VmHWM:", 0) == 0) return std::atol(line.c_str() + 6);
+  return -1;
+}
+
+Problem spindle_problem(double refinement) {
+  Problem p;
+  SpindleOptions o;
+  o.refinement = refinement;
+  p.mesh = spindle_mesh(o);
+  for (const std::string& name : p.mesh.region_names) {
+    RegionSetup r;
+    r.name = name;
+    r.material = name.rfind("tendon", 0) == 0       ? MaterialParameters::tendon()
+                 : name.rfind("transition", 0) == 0 ? MaterialParameters::transition()
+                                                    : MaterialParameters::muscle();
+    r.fibre = Eigen::Vector3d::UnitZ();
+    p.regions.push_back(r);
+  }
+  DirichletCondition origin, insertion;
+  origin.node_set = "origin";
+  insertion.node_set = "insertion";
+  p.dirichlet = {origin, insertion};
+  LoadStep pre;
+  pre.name = "prestretch";
+  pre.fibre["belly"] = FibreLoad{0.1, 0.0};
+  pre.increments = 1;
+  LoadStep act;
+  act.name = "activate";
+  act.fibre["belly"] = FibreLoad{0.1, 1.0};
+  act.increments = 10;
+  p.steps = {pre, act};
+  return p;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::vector<double> targets;
+  for (int i = 1; i < argc; ++i) targets.push_back(std::atof(argv[i]));
+  if (targets.empty()) targets = {5000, 50000, 200000};
+  std::printf("%9s %7s %8s %10s %6s %6s %8s %9s %9s %9s %6s %8s %8s\n", "tets", "nodes", "eqs",
+              "nnz(K)", "incr", "newton", "it/incr", "asm s/it", "fac s/it", "sol s/it", "asm%",
+              "total s", "VmHWM MB");
+  for (double target : targets) {
+    // The generator gives about 5k tets at refinement 1, growing like refinement³.
+    double refinement = std::cbrt(target / 5000.0);
+    Problem p = spindle_problem(refinement);
+    for (int k = 0; k < 3; ++k) {   // calibrate to the target count
+      refinement *= std::cbrt(target / p.mesh.num_tets());
+      p = spindle_problem(refinement);
+    }
+    SolverOptions options;
+    options.growth_factor = 1.0;   // the ramp stays at its 10 increments
+    const auto t0 = std::chrono::steady_clock::now();
+    const double cpu0 = cpu_seconds();
+    const SolveSummary s = solve(p, options);
+    const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double cpu = cpu_seconds() - cpu0;
+    const StepSummary& a = s.steps.back();
+    int iterations = 0, increments = 0;
+    double asm_s = 0, fac_s = 0, sol_s = 0;
+    for (const StepSummary& st : s.steps) {
+      iterations += st.newton_iterations;
+      increments += st.increments;
+      asm_s += st.assembly_seconds;
+      fac_s += st.factorization_seconds;
+      sol_s += st.solve_seconds;
+    }
+    const double it = std::max(1, iterations);
+    std::printf("%9d %7d %8d %10ld %6d %6d %8.2f %9.3f %9.3f %9.3f %6.1f %8.2f %8.1f%s\n",
+                s.num_tets, s.num_nodes, s.num_equations, s.matrix_nonzeros, increments, iterations,
+                static_cast<double>(iterations) / std::max(1, increments), asm_s / it, fac_s / it,
+                sol_s / it, 100.0 * asm_s / std::max(1e-12, asm_s + fac_s + sol_s), total,
+                peak_rss_kb() / 1024.0, s.converged ? "" : "  NOT CONVERGED");
+    if (!s.converged) std::printf("  %s\n", s.message.c_str());
+    std::printf("  activation step: %d increments, %d Newton iterations, max |u| %.3f mm, %d of %d "
+                "factorizations fell back to LDL^T; process CPU time %.2f s (wall %.2f s)\n",
+                a.increments, a.newton_iterations, a.max_displacement, a.fallback_factorizations,
+                a.factorizations, cpu, total);
+    std::fflush(stdout);
+  }
+  return 0;
+}
