@@ -222,7 +222,7 @@ void register_surrogate(CLI::App& app) {
   f->add_flag("--anisotropic", fit->anisotropic, "Also tune one length scale per input by leave-one-out");
   f->add_option("--smoothing", fit->smoothing,
                 "off: interpolate; auto: ridge chosen with the shape by the --criterion; VALUE: fixed ridge\n"
-                "(normalised-output units) for noisy responses")
+                "lambda >= 0 (kernel units, independent of the response's scale) for noisy responses")
       ->capture_default_str();
   f->add_option("--criterion", fit->criterion, "loo (Rippa's leave-one-out) or gcv (generalised cross-validation)")
       ->capture_default_str();

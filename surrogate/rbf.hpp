@@ -45,7 +45,9 @@ struct RbfOptions {
   std::vector<double> scales;
   // off: interpolation (lambda = 0); automatic: lambda chosen with c and s; fixed: lambda = ridge.
   Smoothing smoothing = Smoothing::off;
-  double ridge = 0.0;  // lambda for Smoothing::fixed, in normalised-output units
+  // lambda for Smoothing::fixed. It is compared with the kernel values (unit-cube distances), not
+  // with the response: the smoothed fit does not depend on the response's scale or offset.
+  double ridge = 0.0;
   Criterion criterion = Criterion::loo;
 
   // Search ranges and tolerances of the tuning.

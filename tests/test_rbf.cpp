@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <numeric>
 #include <random>
 
@@ -350,4 +351,32 @@ TEST(Rbf, IllConditioningIsReported) {
     EXPECT_TRUE(j.contains(key)) << key;
   EXPECT_EQ(j["points"]["loo_predicted"].size(), 40u);
   EXPECT_NE(flat.report().find("leave-one-out"), std::string::npos);
+}
+
+TEST(Rbf, GcvEqualsItsHatMatrixDefinition) {
+  // The smoothed fit is linear in y: column k of the hat matrix H is the fit to the unit vector e_k.
+  // GCV = n |(I - H) y|^2 / tr(I - H)^2 (Craven & Wahba 1979), compared in normalised units.
+  const auto X = lhs(30, kVars3, 70);
+  std::mt19937_64 rng(71);
+  std::normal_distribution<double> noise(0.0, 0.1);
+  VectorXd y = apply(X, smooth3);
+  for (auto& v : y) v += noise(rng);
+  RbfOptions fixed;
+  fixed.shape = 0.4;
+  fixed.smoothing = Smoothing::fixed;
+  fixed.ridge = 0.05;
+  fixed.criterion = surrogate::Criterion::gcv;
+  AccuracyReport rep;
+  fit_rbf(X, y, kVars3, "y", fixed, &rep);
+  EXPECT_GT(rep.rms, 0.01);  // a real smoothing, not an interpolation
+  const Eigen::Index n = X.rows();
+  MatrixXd H(n, n);
+  for (Eigen::Index k = 0; k < n; ++k)
+    H.col(k) = fit_rbf(X, VectorXd::Unit(n, k), kVars3, "e", fixed).predict(X);
+  const VectorXd r = y - H * y;
+  const double trace = static_cast<double>(n) - H.trace();
+  const double gcv = static_cast<double>(n) * r.squaredNorm() / (trace * trace);
+  const double variance = (y.array() - y.mean()).square().sum() / static_cast<double>(n - 1);
+  EXPECT_NEAR(rep.criterion_value * variance, gcv, 1e-8 * gcv);
+  EXPECT_NEAR((H * y - rep.fitted).cwiseAbs().maxCoeff(), 0.0, 1e-9);
 }
