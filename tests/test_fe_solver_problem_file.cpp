@@ -1,0 +1,124 @@
+// Problem files: a valid file gives the problem it describes (and solves); every kind of bad input
+// gives one error naming the file, line and key.
+#include <gtest/gtest.h>
+
+#include <string>
+
+#include "fe_backend/fe/problem_file.hpp"
+
+using namespace prestretch::fe;
+
+namespace {
+
+const std::string kValid = R"(
+[mesh]
+generator = "box"
+lower = [0.0, 0.0, 0.0]
+upper = [10.0, 2.0, 2.0]
+divisions = [4, 1, 1]
+
+[[region]]
+name = "solid"
+preset = "tendon"
+C1 = 0.05
+fibre = [1.0, 0.0, 0.0]
+
+[[dirichlet]]
+set = "xmin"
+
+[[traction]]
+set = "xmax"
+traction = [0.01, 0.0, 0.0]
+
+[[step]]
+name = "pull"
+increments = 2
+traction_scale = 1.0
+[step.fibre.solid]
+prestretch = 0.01
+
+[solver]
+residual_tolerance = 1e-9
+)";
+
+std::string error_of(const std::string& text) {
+  try {
+    parse_problem(text, "p.toml");
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
+}
+
+std::string replace(std::string s, const std::string& from, const std::string& to) {
+  const auto at = s.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  return s.replace(at, from.size(), to);
+}
+
+}  // namespace
+
+TEST(FeProblemFile, ValidFileDescribesAndSolves) {
+  const ProblemFile f = parse_problem(kValid, "p.toml");
+  ASSERT_EQ(f.problem.regions.size(), 1u);
+  EXPECT_DOUBLE_EQ(f.problem.regions[0].material.C1, 0.05);                        // override
+  EXPECT_DOUBLE_EQ(f.problem.regions[0].material.C3, MaterialParameters::tendon().C3);   // preset
+  EXPECT_EQ(f.problem.mesh.num_tets(), 4 * 6);
+  ASSERT_EQ(f.problem.steps.size(), 1u);
+  EXPECT_EQ(f.problem.steps[0].increments, 2);
+  EXPECT_DOUBLE_EQ(f.problem.steps[0].fibre.at("solid").prestretch, 0.01);
+  EXPECT_DOUBLE_EQ(f.options.residual_tolerance, 1e-9);
+  const SolveSummary s = solve(f.problem, f.options);
+  ASSERT_TRUE(s.converged) << s.report();
+  // Total reaction balances the applied traction: 0.01 MPa on 2 x 2 mm².
+  EXPECT_NEAR(s.steps[0].reaction_force.at("xmin").x(), -0.04, 1e-9);
+}
+
+TEST(FeProblemFile, UnknownKeyNamesKeyAndLine) {
+  const std::string e = error_of(replace(kValid, "C1 = 0.05", "C1 = 0.05\nstifness = 3"));
+  EXPECT_NE(e.find("p.toml:12"), std::string::npos) << e;
+  EXPECT_NE(e.find("stifness"), std::string::npos) << e;
+}
+
+TEST(FeProblemFile, NonPositiveParameterNamesIt) {
+  const std::string e = error_of(replace(kValid, "C1 = 0.05", "C1 = -0.05"));
+  EXPECT_NE(e.find("p.toml:11"), std::string::npos) << e;
+  EXPECT_NE(e.find("C1"), std::string::npos) << e;
+  EXPECT_NE(e.find("positive"), std::string::npos) << e;
+}
+
+TEST(FeProblemFile, MissingGroupsAndRegionsAreNamed) {
+  std::string e = error_of(replace(kValid, "set = \"xmin\"", "set = \"origin\""));
+  EXPECT_NE(e.find("origin"), std::string::npos) << e;
+  EXPECT_NE(e.find("p.toml:15"), std::string::npos) << e;
+  e = error_of(replace(kValid, "name = \"solid\"", "name = \"belly\""));
+  EXPECT_NE(e.find("belly"), std::string::npos) << e;
+  EXPECT_NE(e.find("solid"), std::string::npos) << e;   // lists the regions there are
+  e = error_of(replace(kValid, "[step.fibre.solid]", "[step.fibre.bone]"));
+  EXPECT_NE(e.find("bone"), std::string::npos) << e;
+  e = error_of(replace(kValid, "set = \"xmax\"", "set = \"top\""));
+  EXPECT_NE(e.find("top"), std::string::npos) << e;
+}
+
+TEST(FeProblemFile, OtherBadInput) {
+  EXPECT_NE(error_of(replace(kValid, "fibre = [1.0, 0.0, 0.0]", "fibre = [0.0, 0.0, 0.0]"))
+                .find("zero length"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "increments = 2", "increments = 0")).find("increments"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "preset = \"tendon\"", "preset = \"bone\"")).find("preset"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "[[step]]", "[[step]]\nhinge_moment = 3.0")).find("hinge"),
+            std::string::npos);
+  EXPECT_NE(error_of("[mesh\n").find("p.toml:1"), std::string::npos);   // TOML syntax
+  EXPECT_NE(error_of(replace(kValid, "generator = \"box\"", "file = \"missing.msh\"\nx = 1"))
+                .find("in [mesh]"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "generator = \"box\"\nlower = [0.0, 0.0, 0.0]\nupper = [10.0, 2.0, 2.0]\ndivisions = [4, 1, 1]",
+                             "file = \"missing.msh\""))
+                .find("missing.msh"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "[[step]]\nname = \"pull\"\nincrements = 2\ntraction_scale = 1.0\n[step.fibre.solid]\nprestretch = 0.01\n", ""))
+                .find("[[step]]"),
+            std::string::npos);
+}
