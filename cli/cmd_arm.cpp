@@ -1,5 +1,112 @@
+// prestretch arm mesh --mesh LEVEL --out DIR
+// prestretch arm run --prestretch an=..,bi=..,ba=..,br=..,tr=.. [--mesh LEVEL | --msh FILE]
+//                    [--vtu DIR] --out result.json
+// prestretch arm scenarios --prestretch ... --sequence table7|FILE [--mesh LEVEL] --out result.json
+// All input (pre-stretches, mesh level, user mesh groups, scenario file) is checked before any
+// solve; outputs are written atomically.
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+
 #include "cli/commands.hpp"
+#include "doe/table.hpp"
+#include "fe_backend/arm/arm_files.hpp"
+#include "fe_backend/arm/arm_model.hpp"
+#include "fe_backend/arm/protocol.hpp"
+#include "fe_backend/arm/scenarios.hpp"
+#include "fe_backend/fe/vtu.hpp"
 
 namespace prestretch::cli {
-void register_arm(CLI::App&) {}  // placeholder until the subcommand lands
+namespace {
+
+struct ArmArgs {
+  std::string mesh = "coarse", msh, out, vtu, prestretch, sequence = "table7";
+  double rtol = 0.0;
+  bool quiet = false;
+};
+
+arm::ArmModel load_model(const ArmArgs& a) {
+  if (!a.msh.empty()) return arm::read_arm(a.msh);   // throws naming the missing group
+  arm::ArmOptions o;
+  o.level = arm::parse_mesh_level(a.mesh);          // throws listing coarse|medium|fine
+  return arm::build_arm(o);
+}
+
+arm::ProtocolOptions protocol_options(const ArmArgs& a) {
+  arm::ProtocolOptions o;
+  if (a.rtol > 0.0) o.solver.residual_tolerance = a.rtol;
+  return o;
+}
+
+void run_mesh(const ArmArgs& a) {
+  if (a.out.empty()) throw std::invalid_argument("arm mesh: --out DIR is required");
+  if (a.msh.empty()) arm::parse_mesh_level(a.mesh);
+  const arm::ArmModel model = load_model(a);
+  arm::write_arm_files(model, a.out);   // VTU, bones, .msh, tet counts, model JSON
+  std::cout << arm::tet_count_table(model) << "wrote " << a.out << "\n";
+}
+
+void run_arm(const ArmArgs& a) {
+  if (a.out.empty()) throw std::invalid_argument("arm run: --out result.json is required");
+  if (a.prestretch.empty()) throw std::invalid_argument("arm run: --prestretch an=..,bi=..,ba=..,br=..,tr=.. is required");
+  const arm::Prestretch pre = arm::parse_prestretch(a.prestretch);
+  if (a.msh.empty()) arm::parse_mesh_level(a.mesh);
+  const arm::ArmModel model = load_model(a);
+  const arm::ProtocolOptions options = protocol_options(a);
+  arm::validate_prestretch(model, pre, options);   // before any solve
+  if (!a.vtu.empty()) std::filesystem::create_directories(a.vtu);
+  const arm::ProtocolSummary s = arm::run_protocol(model, pre, options, a.vtu);
+  doe::write_file_atomic(a.out, s.to_json().dump(2) + "\n");
+  if (!a.quiet) std::cout << s.report();
+  if (!s.converged) throw std::runtime_error("arm run: " + s.failed_step + " did not converge (see " + a.out + ")");
+}
+
+void run_scenarios(const ArmArgs& a) {
+  if (a.out.empty()) throw std::invalid_argument("arm scenarios: --out result.json is required");
+  if (a.prestretch.empty()) throw std::invalid_argument("arm scenarios: --prestretch is required");
+  const arm::Prestretch pre = arm::parse_prestretch(a.prestretch);
+  const std::vector<arm::ActivationScenario> seq =
+      a.sequence == "table7" ? arm::table7_scenarios() : arm::read_scenarios(a.sequence);
+  if (a.msh.empty()) arm::parse_mesh_level(a.mesh);
+  const arm::ArmModel model = load_model(a);
+  const arm::ProtocolOptions options = protocol_options(a);
+  arm::validate_prestretch(model, pre, options);
+  const arm::ScenarioSummary s = arm::run_scenarios(model, pre, seq, options);
+  doe::write_file_atomic(a.out, s.to_json().dump(2) + "\n");
+  if (!a.quiet) std::cout << s.report();
+  if (!s.converged) throw std::runtime_error("arm scenarios: " + s.message);
+}
+
+}  // namespace
+
+void register_arm(CLI::App& app) {
+  auto* arm = app.add_subcommand("arm", "the embedded FE elbow model");
+  arm->require_subcommand(1);
+  auto args = std::make_shared<ArmArgs>();
+  auto common = [&](CLI::App* c) {
+    c->add_option("--mesh", args->mesh, "mesh level: coarse|medium|fine")->capture_default_str();
+    c->add_option("--msh", args->msh, "a user's Gmsh .msh with the arm's physical groups");
+    c->add_option("--out", args->out, "output file or directory")->required();
+    c->add_flag("--quiet", args->quiet, "no table on stdout");
+  };
+  auto* mesh = arm->add_subcommand("mesh", "write the arm model (VTU) and its tet counts");
+  common(mesh);
+  mesh->callback([args] { run_mesh(*args); });
+  auto* run = arm->add_subcommand("run", "one design point: LS-1 ... LS-7");
+  common(run);
+  run->add_option("--prestretch", args->prestretch, "an=..,bi=..,ba=..,br=..,tr=.. in [0.05, 0.45]")->required();
+  run->add_option("--vtu", args->vtu, "directory for a VTU/PVD series (one file per load step)");
+  run->add_option("--rtol", args->rtol, "Newton relative residual tolerance");
+  run->callback([args] { run_arm(*args); });
+  auto* sc = arm->add_subcommand("scenarios", "activation scenarios after LS-1 ... LS-3 (paper Table 7)");
+  common(sc);
+  sc->add_option("--prestretch", args->prestretch, "an=..,bi=..,ba=..,br=..,tr=..")->required();
+  sc->add_option("--sequence", args->sequence, "table7 or a CSV file (header: muscle keys)")->capture_default_str();
+  sc->add_option("--rtol", args->rtol, "Newton relative residual tolerance");
+  sc->callback([args] { run_scenarios(*args); });
+}
+
 }  // namespace prestretch::cli

@@ -45,6 +45,8 @@ Problem single_node_problem() {
   p.hinge = h;
   p.contacts.push_back({"bone", Eigen::Vector3d(-1, -2, -1), Eigen::Vector3d(2, 3, 1), 4.0, true,
                         "probe", 30.0});
+  p.contacts.push_back({"rounded", Eigen::Vector3d(-1, -2, -1), Eigen::Vector3d(2, 3, 1), 4.0, false,
+                        "probe", 20.0, 2.0});   // the rounded onset: gaps on both sides of s = 2 mm
   p.springs.push_back({"band", 0, Eigen::Vector3d(4, -2, 3), true, 7.0, 2.5});
   p.regions = {solid_region()};
   p.steps.push_back(LoadStep{});
@@ -58,13 +60,13 @@ TEST(Contact, NodeInteractionDerivativesMatchEnergyFiniteDifferences) {
   std::mt19937_64 rng(11);
   std::uniform_real_distribution<double> u(-1.5, 1.5);
   int checked = 0;
-  for (int trial = 0; trial < 20; ++trial) {
+  for (int trial = 0; trial < 80; ++trial) {
     Eigen::Matrix3Xd x = p.mesh.nodes;
     x.col(0) = Eigen::Vector3d(0.5 + u(rng), 0.5 + u(rng), u(rng));
     const double theta = 0.4 * u(rng);
     std::vector<NodeInteraction> terms;
     node_interactions(p, x, theta, true, {}, terms);
-    if (terms.size() != 2) continue;   // the node must be inside the capsule for this check
+    if (terms.size() != 3) continue;   // the node must be inside the capsules for this check
     ++checked;
     Eigen::Vector3d g = Eigen::Vector3d::Zero(), gxt = Eigen::Vector3d::Zero();
     Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
@@ -122,7 +124,7 @@ TEST(Contact, AssembledTangentWithCarriedCapsuleMatchesResidualFiniteDifferences
   p.contacts.push_back({"cap", Eigen::Vector3d(13.2, -1, -1), Eigen::Vector3d(13.2, 5, 5), 1.6, true,
                         "xmax", 40.0});
   p.contacts.push_back({"fixed", Eigen::Vector3d(6, -1.2, -2), Eigen::Vector3d(6, -1.2, 6), 1.5, false,
-                        "ymin", 25.0});
+                        "ymin", 25.0, 0.3});   // rounded onset
   p.springs.push_back({"band", p.mesh.node_set("ymax")[3], Eigen::Vector3d(3, 9, 2), true, 5.0, -1.0});
   p.steps.push_back(LoadStep{});
   const Assembler as(p);

@@ -64,6 +64,15 @@ std::string fmt(const char* f, double v) {
 
 }  // namespace
 
+fe::SolverOptions arm_solver_options() {
+  fe::SolverOptions o;
+  o.residual_tolerance = 1e-6;
+  o.absolute_residual_tolerance = 5e-3;
+  o.max_newton_iterations = 15;
+  o.min_increment = 1.0 / 64.0;
+  return o;
+}
+
 nlohmann::json StepRecord::to_json() const {
   nlohmann::json j{{"name", name},
                    {"converged", converged},
@@ -250,7 +259,7 @@ fe::Problem arm_problem(const ArmModel& model, const ProtocolOptions& options) {
       const std::string set = "contact." + b.capsule->name;
       p.mesh.node_sets[set] = candidates;
       p.contacts.push_back({b.capsule->name, b.capsule->a, b.capsule->b, b.capsule->radius, b.moves, set,
-                            options.contact_stiffness});
+                            options.contact_stiffness, options.contact_smoothing});
     }
 
   // Bands over biceps and brachioradialis (paper Fig. 1): springs from mid-belly surface nodes to
@@ -298,6 +307,10 @@ fe::Problem arm_problem(const ArmModel& model, const ProtocolOptions& options) {
 struct ArmSimulation::Impl {
   fe::Problem problem;
   fe::State state;
+  // Share of a hinge rotation each node follows in the predictor (0 at the origin, 1 at the
+  // insertion, linear along the muscle's origin-insertion axis).
+  std::vector<double> follow;
+  std::vector<int> muscle_of;   // per node, -1 for none
   std::unique_ptr<fe::Assembler> assembler;   // for forces and VTU output
   std::unique_ptr<fe::VtuSeries> series;
   std::string series_dir;
@@ -311,6 +324,23 @@ ArmSimulation::ArmSimulation(const ArmModel& model, const Prestretch& prestretch
     impl_->problem = arm_problem(model, options);
     impl_->problem.steps = {fe::LoadStep{}};
     impl_->assembler = std::make_unique<fe::Assembler>(impl_->problem);
+    const fe::Mesh& mesh = impl_->problem.mesh;
+    impl_->follow.assign(mesh.num_nodes(), 0.0);
+    impl_->muscle_of.assign(mesh.num_nodes(), -1);
+    for (std::size_t mi = 0; mi < model.muscles.size(); ++mi) {
+      const MusclePart& m = model.muscles[mi];
+      const Eigen::Vector3d o = centroid(mesh, mesh.node_set(m.origin_set()));
+      const Eigen::Vector3d axis = centroid(mesh, mesh.node_set(m.insertion_set())) - o;
+      std::vector<char> mine(mesh.num_nodes(), 0);
+      for (int e = 0; e < mesh.num_tets(); ++e)
+        if (mesh.region_names[mesh.tet_region[e]].rfind(m.name + ".", 0) == 0)
+          for (int a : mesh.tets[e]) mine[a] = 1;
+      for (int a = 0; a < mesh.num_nodes(); ++a)
+        if (mine[a]) {
+          impl_->follow[a] = std::clamp((mesh.nodes.col(a) - o).dot(axis) / axis.squaredNorm(), 0.0, 1.0);
+          impl_->muscle_of[a] = static_cast<int>(mi);
+        }
+    }
   } catch (...) {
     delete impl_;
     throw;
@@ -392,6 +422,7 @@ StepRecord ArmSimulation::equilibrium(fe::LoadStep loads, double moment) {
   auto finish = [&]() {
     total.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
     total.hinge_moment_Nmm = moment;
+    if (total.converged) total.message.clear();   // failures of retried sub-steps
     return total;
   };
   // 1. The loads with the hinge held where it is.
@@ -405,14 +436,49 @@ StepRecord ArmSimulation::equilibrium(fe::LoadStep loads, double moment) {
   const double tol = options_.moment_tolerance * scale;
   // g(θ) = ∂Π/∂θ: reaction − applied moment + stop; the arm turns towards −g.
   auto g_here = [&]() { return impl_->state.hinge_moment - moment + stop_moment(theta_deg()); };
-  auto g_at = [&](double hinge_angle, bool* ok) {
-    fe::LoadStep s;
-    s.name = loads.name;
-    s.hinge_angle = hinge_angle;
-    s.increments = 1;
-    accumulate(total, run(s));
-    *ok = total.converged;
-    return g_here();
+  // Predictor: before the hinge turns by Δ, each muscle node moves by follow × the motion of its
+  // muscle's insertion, a linear field along the muscle, so the first Newton iterate is smooth
+  // instead of a shear band at the insertions.
+  const Eigen::Vector3d n = h.axis_direction.normalized(), c = h.axis_point;
+  auto predict = [&](double delta) {
+    fe::State& st = impl_->state;
+    const fe::Mesh& mesh = impl_->problem.mesh;
+    const Eigen::Matrix3d Rd = fe::rotation(n, delta) - Eigen::Matrix3d::Identity();
+    std::vector<Eigen::Vector3d> shift;
+    for (const MusclePart& m : model_.muscles) {
+      const auto& ins = mesh.node_set(m.insertion_set());
+      Eigen::Vector3d p = Eigen::Vector3d::Zero();
+      for (int a : ins) p += mesh.nodes.col(a) + st.displacement.col(a);
+      p /= std::max<std::size_t>(ins.size(), 1);
+      shift.push_back(Rd * (p - c));
+    }
+    for (int a = 0; a < mesh.num_nodes(); ++a)
+      if (impl_->muscle_of[a] >= 0) st.displacement.col(a) += impl_->follow[a] * shift[impl_->muscle_of[a]];
+  };
+  // Turns the hinge to `target` in sub-steps (halved on failure, down to 1/8) and returns g there.
+  auto g_at = [&](double target, bool* ok) {
+    for (int pieces = 1; pieces <= 8; pieces *= 2) {
+      const fe::State saved = impl_->state;
+      const double start = saved.hinge_angle;
+      bool good = true;
+      for (int q = 1; q <= pieces && good; ++q) {
+        const double next = start + (target - start) * q / pieces;
+        if (options_.predictor) predict(next - impl_->state.hinge_angle);
+        fe::LoadStep s;
+        s.name = loads.name;
+        s.hinge_angle = next;
+        s.increments = 1;
+        accumulate(total, run(s));
+        good = total.converged;
+      }
+      if (good) {
+        *ok = true;
+        return g_here();
+      }
+      impl_->state = saved;
+    }
+    *ok = false;
+    return 0.0;
   };
   double a = impl_->state.hinge_angle, ga = g_here();
   if (std::abs(ga) <= tol) return finish();
@@ -443,7 +509,7 @@ StepRecord ArmSimulation::equilibrium(fe::LoadStep loads, double moment) {
     const double c = b - gb * (b - a) / (gb - ga);
     const double gc = g_at(c, &ok);
     if (!ok) return finish();
-    if (std::abs(gc) <= tol || std::abs(b - a) < 1e-9) return finish();
+    if (std::abs(gc) <= tol || std::abs(b - a) < 1e-6) return finish();
     if ((gc > 0) != (gb > 0)) {
       a = b;
       ga = gb;

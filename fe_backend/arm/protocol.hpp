@@ -25,8 +25,14 @@ namespace prestretch::arm {
 // Design pre-stretches by muscle key (an, bi, ba, br, tr).
 using Prestretch = std::map<std::string, double>;
 
+// Newton settings of the arm: equilibrium to 1e-6 of the force scale or 5 mN per dof (the muscle
+// forces are 1-100 N; the contact onset and the fibre law's kink at λ_s = 1 leave a residual floor
+// of a few mN on coarse meshes), at most 15 iterations and 1/64 of a step per increment so a
+// hopeless increment fails fast and the equilibrium search (below) takes over.
+fe::SolverOptions arm_solver_options();
+
 struct ProtocolOptions {
-  fe::SolverOptions solver;                      // Newton tolerances, cut-back (callbacks unused)
+  fe::SolverOptions solver = arm_solver_options();   // Newton tolerances, cut-back (callbacks unused)
   int increments = 4;                            // initial increments per load step
   Eigen::Vector3d gravity{0.0, -9810.0, 0.0};    // mm/s²: humerus vertical, gravity along −y
   // Penalty contact with the bone capsules: k_c per node (N/mm). The penetration is f/k_c; the
@@ -34,6 +40,7 @@ struct ProtocolOptions {
   // well below the 0.2 mm goal without stiffening Newton (docs/arm.md).
   bool contact = true;
   double contact_stiffness = 100.0;
+  double contact_smoothing = 0.02;               // mm: rounded onset of the penalty force
   // The elastic bands: modulus (MPa), thickness and width (mm) of each band; springs from
   // `band_nodes` mid-belly surface nodes of biceps and brachioradialis to the nearest bone.
   bool bands = true;
@@ -47,11 +54,14 @@ struct ProtocolOptions {
   // θ in moment mode overshoots by tens of degrees and inverts elements; the angle-controlled
   // search always solves a well-posed problem. Elbow stops as the yardstick (olecranon, paper
   // 2.3.1): a stiff rotational spring outside [theta_min_deg, theta_max_deg].
-  double search_step_deg = 4.0, max_search_step_deg = 12.0;
-  double moment_tolerance = 1e-5;    // relative to max(|M|, forearm weight moment, 100 N·mm)
+  double search_step_deg = 4.0, max_search_step_deg = 8.0;
+  double moment_tolerance = 1e-4;    // relative to max(|M|, forearm weight moment, 100 N·mm)
   double theta_min_deg = -10.0, theta_max_deg = 150.0;
   double stop_stiffness_Nmm_per_rad = 1e5;
   double search_min_deg = -60.0, search_max_deg = 200.0;   // no equilibrium in between: failed
+  // Linear-along-the-muscle predictor of each hinge move (off: it stretches the stiff tendons and
+  // made the first iterate worse on the stand-in arm).
+  bool predictor = false;
 };
 
 struct StepRecord {

@@ -25,17 +25,28 @@ BodyTerm capsule_term(const ContactCapsule& c, const Eigen::Vector3d& y, bool he
   const double d = v.norm();
   if (d >= c.radius || d < 1e-12 * c.radius || c.stiffness == 0.0) return t;   // on the axis: no normal
   const Eigen::Vector3d u = v / d;
-  const double gap = c.radius - d;
+  const double gap = c.radius - d, k = c.stiffness, s = c.smoothing;
+  // Contact force f(gap) and stiffness f'(gap); energy E = ∫ f.
+  double f, df;
+  if (s > 0.0 && gap < s) {
+    f = k * gap * gap / (2 * s);
+    df = k * gap / s;
+    t.energy = k * gap * gap * gap / (6 * s);
+  } else {
+    const double shift = s > 0.0 ? 0.5 * s : 0.0;
+    f = k * (gap - shift);
+    df = k;
+    t.energy = k * s * s / 6.0 + 0.5 * k * ((gap - shift) * (gap - shift) - shift * shift);
+  }
   t.active = true;
-  t.energy = 0.5 * c.stiffness * gap * gap;
-  t.g = -c.stiffness * gap * u;
+  t.g = -f * u;
   if (hessian) {
     Eigen::Matrix3d hd = Eigen::Matrix3d::Identity() - u * u.transpose();
     if (interior) {
-      const Eigen::Vector3d s = (c.b - c.a).normalized();
-      hd -= s * s.transpose();
+      const Eigen::Vector3d axis = (c.b - c.a).normalized();
+      hd -= axis * axis.transpose();
     }
-    t.H = c.stiffness * u * u.transpose() - c.stiffness * gap * hd / d;
+    t.H = df * u * u.transpose() - f * hd / d;
   }
   return t;
 }

@@ -66,6 +66,9 @@ struct ContactCapsule {
   bool moves_with_hinge = false;
   std::string node_set;                // candidate nodes
   double stiffness = 0.0;              // penalty k, N/mm per node
+  // > 0: the force k·gap is rounded to k·gap²/(2s) for gap < s (mm), so the contact stiffness
+  // grows continuously from 0 and Newton does not chatter at the onset of contact.
+  double smoothing = 0.0;
 };
 
 // A linear spring from node `node` to a rigid anchor point (reference position; carried by the

@@ -1,0 +1,53 @@
+// bench_arm [coarse|medium|fine ...] [--prestretch an=..,bi=..,ba=..,br=..,tr=..]
+// One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
+// an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
+// solves, peak RSS. Goals (issue 4): coarse <= 5 s on one core, medium <= 60 s, fine <= 1 h.
+#include <sys/resource.h>
+
+#include <chrono>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "fe_backend/arm/arm_model.hpp"
+#include "fe_backend/arm/protocol.hpp"
+
+using namespace prestretch;
+
+int main(int argc, char** argv) {
+  std::vector<std::string> levels;
+  std::string pre = "an=0.41137,bi=0.1574,ba=0.35413,br=0.19412,tr=0.4252";
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--prestretch" && i + 1 < argc) pre = argv[++i];
+    else levels.push_back(a);
+  }
+  if (levels.empty()) levels = {"coarse"};
+  try {
+    const arm::Prestretch p = arm::parse_prestretch(pre);
+    for (const std::string& level : levels) {
+      const auto t0 = std::chrono::steady_clock::now();
+      arm::ArmOptions o;
+      o.level = arm::parse_mesh_level(level);
+      const arm::ArmModel model = arm::build_arm(o);
+      const double build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      const arm::ProtocolSummary s = arm::run_protocol(model, p);
+      int newton = 0, solves = 0;
+      for (const auto& st : s.steps) {
+        newton += st.newton_iterations;
+        solves += st.angle_solves;
+      }
+      rusage ru{};
+      getrusage(RUSAGE_SELF, &ru);
+      std::printf("%s", s.report().c_str());
+      std::printf("bench_arm %-6s tets %7d  equations %7d  build %.2f s  protocol %.2f s  newton %d  "
+                  "FE solves %d  converged %s  peak RSS %.1f MB\n",
+                  level.c_str(), s.num_tets, s.num_equations, build_s, s.wall_seconds, newton, solves,
+                  s.converged ? "yes" : "NO", ru.ru_maxrss / 1024.0);
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_arm: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
