@@ -4,6 +4,7 @@
 // increment, the whole solve time and the peak resident memory (VmHWM).
 //   bench_fe                  5k, 50k and 200k tets
 //   bench_fe 5000 50000       chosen target tet counts
+//   BENCH_FE_VERBOSE=1 bench_fe ...   also one line per increment on stderr
 #include <sys/resource.h>
 
 #include <chrono>
@@ -83,6 +84,7 @@ int main(int argc, char** argv) {
     }
     SolverOptions options;
     options.growth_factor = 1.0;   // the ramp stays at its 10 increments
+    options.verbose = std::getenv("BENCH_FE_VERBOSE") != nullptr;   // one line per increment
     const auto t0 = std::chrono::steady_clock::now();
     const double cpu0 = cpu_seconds();
     const SolveSummary s = solve(p, options);
