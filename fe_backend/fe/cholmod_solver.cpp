@@ -18,7 +18,6 @@ struct CholmodSolver::Impl {
   enum class Active { none, llt, ldlt, lu } active = Active::none;
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
   int n = 0;
-  bool prefer_ldlt = false;
 
   Impl() {
     cholmod_start(&common);
@@ -100,14 +99,10 @@ bool CholmodSolver::factorize(const UpperMatrix& M) {
       return false;
     }
   }
-  // After an indefinite tangent the next one (same increment, nearby state) is usually indefinite
-  // too: go straight to LDLᵀ until an LDLᵀ factorization shows all pivots positive again.
-  if (!s.prefer_ldlt) {
-    const int ok = cholmod_factorize(s.A, s.L, &s.common);
-    if (ok && s.common.status == CHOLMOD_OK && s.L->minor == s.L->n) {
-      s.active = Impl::Active::llt;
-      return true;
-    }
+  const int ok = cholmod_factorize(s.A, s.L, &s.common);
+  if (ok && s.common.status == CHOLMOD_OK && s.L->minor == s.L->n) {
+    s.active = Impl::Active::llt;
+    return true;
   }
   // Not positive definite (or numerically singular): LDLᵀ without the positive-pivot requirement.
   last_fallback_ = true;
@@ -116,12 +111,6 @@ bool CholmodSolver::factorize(const UpperMatrix& M) {
   if (s.LDL && cholmod_factorize(s.A, s.LDL, &s.ldl_common) && s.ldl_common.status == CHOLMOD_OK &&
       s.LDL->minor == s.LDL->n) {
     s.active = Impl::Active::ldlt;
-    // Simplicial LDLᵀ keeps D on the diagonal of L (the first entry of each column).
-    bool positive = !s.LDL->is_super && !s.LDL->is_ll;
-    const int* Lp = static_cast<const int*>(s.LDL->p);
-    const double* Lx = static_cast<const double*>(s.LDL->x);
-    for (size_t j = 0; positive && j < s.LDL->n; ++j) positive = Lx[Lp[j]] > 0.0;
-    s.prefer_ldlt = !positive;
     return true;
   }
   // Last resort: LU with partial pivoting of the full matrix.
