@@ -1,0 +1,216 @@
+// The load-step protocol on a small stand-in arm: one flexor (biceps) and one extensor (triceps)
+// spindle across a hinge, humerus and forearm capsules. Physiology checks (flexors flex,
+// extensors extend, gravity extends with the humerus vertical, more biceps pre-stretch gives more
+// flexion, the antagonist's passive force rises as it is stretched), LS-2 holds Θ_ini, the
+// protocol's bookkeeping (eqs. 11-12), the band springs, and bad input before any solve.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "fe_backend/arm/protocol.hpp"
+#include "fe_backend/arm/scenarios.hpp"
+#include "fe_backend/fe/contact.hpp"
+
+using namespace prestretch;
+using namespace prestretch::arm;
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// Appends a spindle from `origin` to `insertion` (reference pose) as muscle `name`.
+void add_spindle(ArmModel& m, const std::string& name, const std::string& key, MuscleRole role,
+                 const Eigen::Vector3d& origin, const Eigen::Vector3d& insertion, double radius,
+                 double tendon_pre, double transition_pre) {
+  fe::SpindleOptions so;
+  so.length = (insertion - origin).norm();
+  so.belly_radius = radius;
+  so.tendon_radius = 3.0;
+  so.refinement = 0.45;
+  const fe::Mesh s = fe::spindle_mesh(so);
+  const Eigen::Vector3d u = (insertion - origin).normalized();
+  const Eigen::Vector3d v = Eigen::Vector3d::UnitZ().cross(u).normalized();
+  const Eigen::Vector3d w = u.cross(v);
+  Eigen::Matrix3d R;
+  R << v, w, u;   // e_z -> u, right-handed: tet orientation is kept
+  const int offset = m.mesh.num_nodes();
+  const int region_offset = static_cast<int>(m.mesh.region_names.size());
+  Eigen::Matrix3Xd nodes(3, offset + s.num_nodes());
+  if (offset) nodes.leftCols(offset) = m.mesh.nodes;
+  for (int a = 0; a < s.num_nodes(); ++a) nodes.col(offset + a) = origin + R * s.nodes.col(a);
+  m.mesh.nodes = nodes;
+  for (std::size_t e = 0; e < s.tets.size(); ++e) {
+    auto t = s.tets[e];
+    for (int& a : t) a += offset;
+    m.mesh.tets.push_back(t);
+    m.mesh.tet_region.push_back(region_offset + s.tet_region[e]);
+    m.tet_fibre.push_back(u);
+  }
+  for (const std::string& r : s.region_names) m.mesh.region_names.push_back(name + "." + r);
+  for (const auto& [set, list] : s.node_sets) {
+    std::vector<int> shifted;
+    for (int a : list) shifted.push_back(a + offset);
+    m.mesh.node_sets[name + "." + set] = shifted;
+  }
+  MusclePart part;
+  part.name = name;
+  part.key = key;
+  part.role = role;
+  part.tendon_prestretch = tendon_pre;
+  part.transition_prestretch = transition_pre;
+  m.muscles.push_back(part);
+}
+
+// Elbow at the origin, axis +z (positive = flexion), humerus along +y, forearm at Θ_ini.
+ArmModel standin_arm() {
+  ArmModel m;
+  m.mesh.nodes.resize(3, 0);
+  const double ini = 62.1 * kPi / 180.0;
+  const Eigen::Vector3d forearm(std::sin(ini), -std::cos(ini), 0.0);
+  const Eigen::Vector3d anterior = Eigen::Vector3d::UnitZ().cross(forearm);   // flexion side of the forearm
+  add_spindle(m, "biceps", "bi", MuscleRole::flexor, {30, 170, 0}, 42.0 * forearm + 12.0 * anterior, 11.0,
+              0.00805, 0.03005);
+  add_spindle(m, "triceps", "tr", MuscleRole::extensor, {-26, 170, 0},
+              Eigen::Vector3d(-20.0 * forearm.x() - 6.0, -20.0 * forearm.y() + 4.0, 0), 11.0, 0.0095, 0.0146);
+  std::vector<int> humerus, forearm_nodes;
+  for (const auto& mp : m.muscles) {
+    for (int a : m.mesh.node_sets.at(mp.origin_set())) humerus.push_back(a);
+    for (int a : m.mesh.node_sets.at(mp.insertion_set())) forearm_nodes.push_back(a);
+  }
+  std::sort(humerus.begin(), humerus.end());
+  std::sort(forearm_nodes.begin(), forearm_nodes.end());
+  m.mesh.node_sets["humerus"] = humerus;
+  m.mesh.node_sets["forearm"] = forearm_nodes;
+  m.humerus.push_back({"humerus.shaft", {0, 25, 0}, {0, 280, 0}, 6.0});
+  m.forearm.push_back({"ulna.shaft", 12.0 * forearm, 250.0 * forearm, 7.0});
+  m.hinge_point = Eigen::Vector3d::Zero();
+  m.hinge_axis = Eigen::Vector3d::UnitZ();
+  m.theta_ini_deg = 62.1;
+  m.forearm_centre_of_mass = 181.5 * forearm;
+  fe::check_mesh(m.mesh);
+  return m;
+}
+
+const ArmModel& standin() {
+  static const ArmModel model = standin_arm();
+  return model;
+}
+
+}  // namespace
+
+// The stand-in's two thin spindles hold the forearm far less than the five muscles of the arm:
+// at full gravity it falls by tens of degrees. A twentieth of g keeps the motions moderate; the
+// checks are about directions and the bookkeeping.
+ProtocolOptions standin_options() {
+  ProtocolOptions o;
+  o.gravity = Eigen::Vector3d(0, -9810.0 / 20.0, 0);
+  return o;
+}
+
+TEST(ArmProtocol, StandInRunsAllStepsWithPhysiologicalSigns) {
+  // Pre-stretches on the ascending limb of the active law (λ_s < λ_opt = 1.3): there the active
+  // fibre stiffness is positive. On the descending limb the tangent of the soft matrix plus the
+  // active term is indefinite and Newton fails on this stand-in (docs/arm.md).
+  const ProtocolSummary s = run_protocol(standin(), {{"bi", 0.1}, {"tr", 0.1}}, standin_options());
+  std::cout << s.report();
+  ASSERT_TRUE(s.converged) << s.report();
+  ASSERT_EQ(s.steps.size(), 6u);
+  // LS-2 brings the hinge back to Θ_ini.
+  EXPECT_NEAR(s.steps[1].theta_deg, 62.1, 1e-9);
+  // Gravity alone (humerus vertical) extends the elbow.
+  EXPECT_LT(s.theta_ls3, 62.1 - 0.05);
+  // Extensors alone extend, flexors alone flex (relative to the state before each step).
+  EXPECT_LT(s.theta_ex, s.theta_ls3 - 1.0);
+  EXPECT_GT(s.theta_fl, s.steps[4].theta_deg + 1.0);
+  // LS-5: the law has a potential, so switching the extensors off returns to the LS-3 state.
+  EXPECT_NEAR(s.steps[4].theta_deg, s.theta_ls3, 1e-3);
+  // Bookkeeping of eqs. 11-12.
+  EXPECT_NEAR(s.flexion, s.theta_fl - 62.1, 1e-12);
+  EXPECT_NEAR(s.extension, 62.1 - s.theta_ex, 1e-12);
+  EXPECT_NEAR(s.r, s.flexion / (s.flexion + s.extension), 1e-12);
+  // The antagonist is stretched by the agonist: triceps passive force at LS-6 exceeds LS-5.
+  EXPECT_GT(s.steps[5].force_N.at("tr"), s.steps[4].force_N.at("tr"));
+  // and the active muscle pulls harder than when passive.
+  EXPECT_GT(s.steps[3].force_N.at("tr"), s.steps[2].force_N.at("tr"));
+  EXPECT_GT(s.steps[5].force_N.at("bi"), s.steps[4].force_N.at("bi"));
+  for (const StepRecord& r : s.steps) EXPECT_LT(r.max_penetration_mm, 0.2) << r.name;
+  const auto resp = s.responses();
+  EXPECT_EQ(resp.at("r"), s.r);
+  EXPECT_EQ(resp.at("F_bi_ls6"), s.steps[5].force_N.at("bi"));
+}
+
+TEST(ArmProtocol, LargerBicepsPrestretchGivesMoreFlexion) {
+  const ProtocolSummary low = run_protocol(standin(), {{"bi", 0.05}, {"tr", 0.1}}, standin_options());
+  const ProtocolSummary high = run_protocol(standin(), {{"bi", 0.15}, {"tr", 0.1}}, standin_options());
+  ASSERT_TRUE(low.converged) << low.report();
+  ASSERT_TRUE(high.converged) << high.report();
+  EXPECT_GT(high.flexion, low.flexion + 0.5);
+}
+
+TEST(ArmProtocol, BadInputIsRejectedBeforeAnySolve) {
+  EXPECT_THROW(run_protocol(standin(), {{"bi", 0.5}, {"tr", 0.3}}), std::invalid_argument);
+  EXPECT_THROW(run_protocol(standin(), {{"bi", 0.2}, {"tr", 0.3}, {"xx", 0.2}}), std::invalid_argument);
+  EXPECT_THROW(run_protocol(standin(), {{"bi", 0.2}}), std::invalid_argument);
+  EXPECT_THROW(parse_prestretch("bi=0.2,tr"), std::invalid_argument);
+  EXPECT_THROW(parse_prestretch("bi=abc"), std::invalid_argument);
+  const Prestretch p = parse_prestretch("an=0.41137,bi=0.1574");
+  EXPECT_DOUBLE_EQ(p.at("an"), 0.41137);
+  try {
+    run_protocol(standin(), {{"bi", 0.04}, {"tr", 0.3}});
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("bi=0.04"), std::string::npos) << e.what();
+  }
+}
+
+TEST(ArmProtocol, BandSpringsFollowEAOverL) {
+  const ProtocolOptions o;
+  const fe::Problem p = arm_problem(standin(), o);
+  int bands = 0;
+  for (const auto& s : p.springs) {
+    ASSERT_EQ(s.name, "biceps.band");   // the stand-in has no brachioradialis
+    const double L = (p.mesh.nodes.col(s.node) - s.anchor).norm();
+    EXPECT_NEAR(s.stiffness, o.band_modulus * o.band_width * o.band_thickness / (std::max(L, 1.0) * o.band_nodes),
+                1e-12);
+    ++bands;
+  }
+  EXPECT_EQ(bands, o.band_nodes);
+  EXPECT_EQ(p.contacts.size(), 2u);
+}
+
+TEST(ArmScenarios, Table7HasThePublishedRowsAndFilesAreChecked) {
+  const auto t7 = table7_scenarios();
+  ASSERT_EQ(t7.size(), 30u);   // AS 4 ... AS 33
+  EXPECT_EQ(t7.front().name, "AS 4");
+  EXPECT_EQ(t7.front().activation.at("bi"), 1.0);
+  EXPECT_DOUBLE_EQ(t7[23].paper_delta_theta_deg, -57.7);   // AS 27 (LS-4)
+  const auto path = std::filesystem::temp_directory_path() / "arm_scenarios_bad.csv";
+  {
+    std::ofstream f(path);
+    f << "name,bi,tr\nflex,1,0\nbad,1,2\n";
+  }
+  try {
+    read_scenarios(path);
+    ADD_FAILURE() << "accepted an activation of 2";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find(":3:"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove(path);
+}
+
+TEST(ArmScenarios, StandInSequenceReportsDeltaThetaAndForces) {
+  std::vector<ActivationScenario> seq(2);
+  seq[0].name = "flex";
+  seq[0].activation = {{"bi", 1.0}};
+  seq[1].name = "extend";
+  seq[1].activation = {{"tr", 1.0}};
+  const ScenarioSummary s = run_scenarios(standin(), {{"bi", 0.1}, {"tr", 0.1}}, seq, standin_options());
+  ASSERT_TRUE(s.converged) << s.report();
+  ASSERT_EQ(s.scenarios.size(), 5u);
+  EXPECT_GT(s.scenarios[3].delta_theta_deg, 1.0);    // biceps on: flexion
+  EXPECT_LT(s.scenarios[4].delta_theta_deg, -1.0);   // biceps off, triceps on: extension
+  double sum = 0.0;
+  for (const auto& r : s.scenarios) sum += r.delta_theta_deg;
+  EXPECT_NEAR(sum, s.scenarios.back().theta_deg - 62.1, 1e-9);
+}
