@@ -54,6 +54,8 @@ PhiPEvaluator::PhiPEvaluator(const Eigen::MatrixXd& points, double p, int fixed_
     for (std::size_t s = 1; s < table_.size(); ++s)
       table_[s] = std::exp(-0.5 * p_ * (std::log(static_cast<double>(s)) - log_ref_));
   }
+  ref_ = std::exp(log_ref_);
+  if (0.5 * p_ == std::round(0.5 * p_) && p_ <= 256) half_power_ = static_cast<int>(0.5 * p_);
   t_.assign(static_cast<std::size_t>(n_) * n_, 0.0);
   for (int i = 0; i < n_; ++i)
     for (int j = 0; j < n_; ++j)
@@ -64,6 +66,16 @@ PhiPEvaluator::PhiPEvaluator(const Eigen::MatrixXd& points, double p, int fixed_
 double PhiPEvaluator::term(double s) const {
   if (!table_.empty()) return table_[static_cast<std::size_t>(s)];
   if (s <= 0) return std::numeric_limits<double>::infinity();
+  if (half_power_ > 0) {
+    // (ref / d2)^(p/2) for integer p/2 by repeated squaring: a few multiplications instead of
+    // exp and log (the off-lattice path of augment()).
+    double base = ref_ / s, result = 1.0;
+    for (int e = half_power_; e > 0; e >>= 1) {
+      if (e & 1) result *= base;
+      base *= base;
+    }
+    return result;
+  }
   return std::exp(-0.5 * p_ * (std::log(s) - log_ref_));
 }
 

@@ -54,6 +54,8 @@ class PhiPEvaluator {
   int n_ = 0, d_ = 0, fixed_ = 0;
   double p_ = 50;
   double log_ref_ = 0;         // terms are (d2 / ref)^(-p/2), ref chosen so nothing overflows
+  double ref_ = 1;
+  int half_power_ = 0;         // p / 2 when it is an integer (fast power), else 0
   std::vector<double> x_;      // column-major n x d
   std::vector<double> d2_;     // n x n squared distances
   std::vector<double> t_;      // n x n terms (d2 / ref)^(-p/2), 0 for fixed-fixed pairs

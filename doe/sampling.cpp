@@ -84,9 +84,11 @@ EseResult run_ese(PhiPEvaluator& ev, int max_iterations, Clock::time_point deadl
   const int J = static_cast<int>(std::clamp(pairs / 5.0, 1.0, 50.0));
   const int M = static_cast<int>(std::clamp(2.0 * pairs * d / J, 1.0, 100.0));
   if (max_iterations == 0) {
-    // About 1e9 term updates: each tried exchange updates 2 (n - 2) terms.
+    // About 1e9 term updates on the lattice (table lookups), 1.5e8 off it (augmentation, where
+    // each term costs a few multiplications): each tried exchange updates 2 (n - 2) terms.
+    const double budget = ev.uses_table() ? 1.0e9 : 1.5e8;
     const double per_iteration = static_cast<double>(M) * J * 2.0 * std::max(n - 2, 1);
-    max_iterations = static_cast<int>(std::clamp(1.0e9 / per_iteration, 30.0, 1.0e6));
+    max_iterations = static_cast<int>(std::clamp(budget / per_iteration, 30.0, 1.0e6));
   }
   double phi = ev.phi_p();
   double best_phi = phi;

@@ -33,7 +33,8 @@ struct Options {
   // seed as long as the iteration budget ends first (Summary::time_limit_reached tells).
   double time_limit_seconds = 5;
   // Outer iterations of the enhanced stochastic evolutionary algorithm; 0 = automatic budget of
-  // about 1e9 distance-term updates (150 x 5: 675 iterations, about 2 s on one core), at least 30.
+  // about 1e9 distance-term updates for generate() (150 x 5: 675 iterations, about 1.2 s on one
+  // core) and 1.5e8 for augment() (150 + 50 in 5-D: 75 iterations, about 1.5 s), at least 30.
   int max_iterations = 0;
   // Final maximin phase after ESE: exchanges accepted only when they raise the smallest distance
   // (or keep it and reduce the number of pairs at that distance).
