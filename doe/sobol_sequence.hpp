@@ -13,7 +13,7 @@ namespace prestretch::doe {
 int sobol_max_dimensions();
 
 // First n points of the Sobol' sequence in [0,1)^d, in Gray-code order (Antonov & Saleev 1979),
-// 32 bits of resolution, so n <= 2^32. For n = 2^m the points form a (t,m,d)-net in base 2; the
+// 32 bits of resolution (n < 2^31 as an int). For n = 2^m the points form a (t,m,d)-net in base 2; the
 // first two coordinates form a (0,m,2)-net.
 //
 // scramble == false: the plain sequence, point 0 is the origin.
@@ -24,7 +24,7 @@ int sobol_max_dimensions();
 // seeded with `seed`, so the result is deterministic for a seed. The scramble is a bijection on
 // every dyadic interval level, hence it keeps the net (stratification) properties.
 //
-// Throws std::invalid_argument for n < 0, n > 2^32, dimensions < 1 or > sobol_max_dimensions().
+// Throws std::invalid_argument for n < 0, dimensions < 1 or > sobol_max_dimensions().
 Eigen::MatrixXd sobol_sequence(int n, int dimensions, bool scramble, std::uint64_t seed);
 
 // One row of the Joe-Kuo table: primitive polynomial x^s + a_1 x^(s-1) + ... + a_(s-1) x + 1

@@ -187,19 +187,19 @@ TEST(PhiPEvaluator, IncrementalUpdateEqualsBruteForceWithFixedRows) {
     for (int k = 0; k < d; ++k) x(i, k) = u(rng);
   // p = 20: integer p/2, terms by repeated squaring; p = 15: terms by exp/log.
   for (double p : {20.0, 15.0}) {
-  doe::PhiPEvaluator ev(x, p, fixed);
-  ASSERT_FALSE(ev.uses_table());
-  for (int step = 0; step < 200; ++step) {
-    const int i1 = fixed + static_cast<int>(rng() % (n - fixed)), i2 = fixed + static_cast<int>(rng() % (n - fixed));
-    const int k = static_cast<int>(rng() % d);
-    if (i1 == i2) continue;
-    std::swap(x(i1, k), x(i2, k));
-    const double reference = brute_phi_p(x, p, fixed);
-    ASSERT_NEAR(ev.phi_p_after_swap(i1, i2, k), reference, 1e-9 * reference) << "p " << p;
-    ev.swap(i1, i2, k);
-    ASSERT_NEAR(ev.phi_p(), reference, 1e-9 * reference) << "p " << p;
-  }
-  EXPECT_THROW(ev.swap(0, 7, 0), std::invalid_argument);  // row 0 is fixed
+    doe::PhiPEvaluator ev(x, p, fixed);
+    ASSERT_FALSE(ev.uses_table());
+    for (int step = 0; step < 200; ++step) {
+      const int i1 = fixed + static_cast<int>(rng() % (n - fixed)), i2 = fixed + static_cast<int>(rng() % (n - fixed));
+      const int k = static_cast<int>(rng() % d);
+      if (i1 == i2) continue;
+      std::swap(x(i1, k), x(i2, k));
+      const double reference = brute_phi_p(x, p, fixed);
+      ASSERT_NEAR(ev.phi_p_after_swap(i1, i2, k), reference, 1e-9 * reference) << "p " << p;
+      ev.swap(i1, i2, k);
+      ASSERT_NEAR(ev.phi_p(), reference, 1e-9 * reference) << "p " << p;
+    }
+    EXPECT_THROW(ev.swap(0, 7, 0), std::invalid_argument);  // row 0 is fixed
   }
 }
 
