@@ -87,11 +87,16 @@ struct Array {
 // All <DataArray>s by Name, decoded.
 std::map<std::string, Array> read_arrays(const std::string& xml) {
   std::map<std::string, Array> out;
-  static const std::regex re(R"(<DataArray([^>]*)>([^<]*)</DataArray>)");
-  for (auto it = std::sregex_iterator(xml.begin(), xml.end(), re); it != std::sregex_iterator(); ++it) {
+  // Plain searches, not std::regex: libstdc++'s regex recurses per character of a long body.
+  for (std::size_t pos = xml.find("<DataArray"); pos != std::string::npos; pos = xml.find("<DataArray", pos)) {
+    const std::size_t tag_end = xml.find('>', pos), close = xml.find("</DataArray>", pos);
+    EXPECT_NE(tag_end, std::string::npos);
+    EXPECT_NE(close, std::string::npos);
+    if (tag_end == std::string::npos || close == std::string::npos || close < tag_end) break;
     Array a;
-    a.attr = attributes((*it)[1]);
-    const std::string body = (*it)[2];
+    a.attr = attributes(xml.substr(pos, tag_end - pos));
+    const std::string body = xml.substr(tag_end + 1, close - tag_end - 1);
+    pos = close;
     const std::string type = a.attr["type"];
     if (a.attr["format"] == "ascii") {
       std::istringstream is(body);
