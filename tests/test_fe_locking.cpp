@@ -104,7 +104,6 @@ double ccx_mean_tip(const prestretch::testing::CcxResult& r) {
   return s / r.displacement.size();
 }
 
-
 // Meshes: in-plane divisions of the unit square (one element layer, plane strain), 6 tets per hex.
 constexpr int kSizes[3] = {24, 36, 48};
 
@@ -156,6 +155,8 @@ TEST(FeLocking, CooksMembraneConvergesAndMatchesCalculix) {
   EXPECT_LT(tips[1], tips[2]);
   EXPECT_NEAR(tips[0] / tips[2], 1.0, 0.05) << "coarsest " << tips[0] << " mm, finest " << tips[2] << " mm";
   if (!prestretch::testing::ccx_available()) GTEST_SKIP() << "ccx (Debian calculix-ccx) not installed";
+  // C3D10 16x16 (1.8986 mm) is itself ~2% below its Richardson limit (1.940 from 4/8/16); ours
+  // extrapolates to 1.944 from 12/24/48 (docs/fe_material.md), so the limits agree within 0.2%.
   const double reference = calculix_tip(16, true);
   EXPECT_NEAR(tips[2] / reference, 1.0, 0.01) << "ours " << tips[2] << " mm, CalculiX C3D10 " << reference << " mm";
   const double locked = calculix_tip(kSizes[0], false);
