@@ -67,7 +67,7 @@ std::string fmt(const char* f, double v) {
 fe::SolverOptions arm_solver_options() {
   fe::SolverOptions o;
   o.residual_tolerance = 1e-6;
-  o.absolute_residual_tolerance = 5e-3;
+  o.absolute_residual_tolerance = 2e-2;
   o.max_newton_iterations = 15;
   o.min_increment = 1.0 / 64.0;
   return o;

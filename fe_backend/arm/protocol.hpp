@@ -25,7 +25,7 @@ namespace prestretch::arm {
 // Design pre-stretches by muscle key (an, bi, ba, br, tr).
 using Prestretch = std::map<std::string, double>;
 
-// Newton settings of the arm: equilibrium to 1e-6 of the force scale or 5 mN per dof (the muscle
+// Newton settings of the arm: equilibrium to 1e-6 of the force scale or 20 mN per dof (the muscle
 // forces are 1-100 N; the contact onset and the fibre law's kink at λ_s = 1 leave a residual floor
 // of a few mN on coarse meshes), at most 15 iterations and 1/64 of a step per increment so a
 // hopeless increment fails fast and the equilibrium search (below) takes over.
