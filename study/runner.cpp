@@ -138,6 +138,22 @@ NamedValues row_values(const Eigen::MatrixXd& design, Eigen::Index row, const st
   return v;
 }
 
+// The rows of doe.augment in physical units, checked against the bounds (naming file and row).
+std::pair<doe::Table, Eigen::MatrixXd> read_augment(const StudyDefinition& def) {
+  const auto& vars = def.variables;
+  auto table = doe::read_csv(def.doe.augment);
+  Eigen::MatrixXd x = table.select(doe::names(vars));
+  for (Eigen::Index i = 0; i < x.rows(); ++i)
+    for (std::size_t j = 0; j < vars.size(); ++j) {
+      const double v = x(i, static_cast<Eigen::Index>(j));
+      if (v < vars[j].lower || v > vars[j].upper)
+        throw std::invalid_argument(def.doe.augment.string() + ": row " + std::to_string(i + 1) + ", column " +
+                                    vars[j].name + " = " + fe_backend::format_full_precision(v) +
+                                    " is outside the variable's bounds");
+    }
+  return {std::move(table), std::move(x)};
+}
+
 // Puts the design into an empty database (the DOE, and an augmented design's rows).
 void insert_design(Store& store, const StudyDefinition& def) {
   const auto points = store.points();
@@ -154,30 +170,23 @@ void insert_design(Store& store, const StudyDefinition& def) {
   opt.time_limit_seconds = 600;
   Eigen::MatrixXd existing_unit(0, d);
   if (!def.doe.augment.empty()) {
-    const auto table = doe::read_csv(def.doe.augment);
-    Eigen::MatrixXd x = table.select(doe::names(vars));
-    for (Eigen::Index i = 0; i < x.rows(); ++i)
-      for (int j = 0; j < d; ++j)
-        if (x(i, j) < vars[j].lower || x(i, j) > vars[j].upper)
-          throw std::invalid_argument(def.doe.augment.string() + ": row " + std::to_string(i + 1) + ", column " +
-                                      vars[j].name + " = " + fe_backend::format_full_precision(x(i, j)) +
-                                      " is outside the variable's bounds");
+    const auto [table, x] = read_augment(def);
     existing_unit = doe::to_unit(x, vars);
     if (!have_import) {
       const bool has_all = std::all_of(def.responses.begin(), def.responses.end(),
                                        [&](const std::string& r) { return table.has_column(r); });
-      std::vector<NamedValues> pending;
+      std::vector<NamedValues> rows, responses;
       for (Eigen::Index i = 0; i < x.rows(); ++i) {
-        const auto values = row_values(x, i, vars);
+        rows.push_back(row_values(x, i, vars));
         if (has_all) {
           NamedValues resp;
           for (const auto& r : def.responses) resp[r] = table.values(i, table.column(r));
-          store.add_done("import", static_cast<int>(i), values, resp);
-        } else {
-          pending.push_back(values);
+          responses.push_back(resp);
         }
       }
-      if (!pending.empty()) store.add_points("import", pending);
+      // One transaction either way: a kill never leaves half an import behind.
+      if (has_all) store.add_done("import", rows, responses);
+      else store.add_points("import", rows);
     }
   }
   if (have_doe || def.doe.points == 0) return;
@@ -225,6 +234,11 @@ PreparedStudy prepare(const StudyDefinition& definition) {
   doe::validate(def.variables);
   if (def.responses.empty()) def.responses = backend->responses();
   if (def.responses.empty()) throw std::invalid_argument(definition.file.string() + ": no study.responses given and the backend names none");
+  // A backend that defines its variables (analytic functions, the arm) needs every one of them.
+  for (const auto& v : backend->variables())
+    if (std::none_of(def.variables.begin(), def.variables.end(), [&](const doe::Variable& w) { return w.name == v.name; }))
+      throw std::invalid_argument(definition.file.string() + ": the " + backend->name() + " backend needs variable '" +
+                                  v.name + "', which [variables] does not define");
   const auto known = backend->responses();
   for (const auto& r : def.responses)
     if (!known.empty() && std::find(known.begin(), known.end(), r) == known.end())
@@ -384,6 +398,7 @@ RunSummary run_study(const StudyDefinition& definition, const RunOptions& run_op
   if (cluster->distributed()) options.cluster = cluster.get();
   const PreparedStudy study = prepare(definition);
   const auto& def = study.definition;
+  if (!def.doe.augment.empty()) read_augment(def);  // a bad design file fails before the output dir is touched
   std::error_code ec;
   fs::create_directories(def.output, ec);
   if (ec || !fs::is_directory(def.output))

@@ -282,16 +282,29 @@ std::vector<std::int64_t> Store::add_points(const std::string& stage, const std:
   return ids;
 }
 
-std::int64_t Store::add_done(const std::string& stage, int iteration, const fe_backend::NamedValues& values,
-                             const fe_backend::NamedValues& responses) {
+std::vector<std::int64_t> Store::add_done(const std::string& stage, const std::vector<fe_backend::NamedValues>& values,
+                                          const std::vector<fe_backend::NamedValues>& responses) {
+  if (values.size() != responses.size()) throw std::invalid_argument("Store::add_done: sizes differ");
   std::lock_guard lock(mutex_);
-  Statement s(db_,
-              "INSERT INTO points (stage, iteration, point_values, status, attempts, responses, diagnostics, "
-              "message, wall_seconds, host, created, finished) VALUES (?, ?, ?, 'done', 0, ?, 'null', '', 0, '', ?, ?)",
-              path_);
-  const std::string now = utc_now();
-  s.bind(1, stage).bind(2, iteration).bind(3, to_json(values).dump()).bind(4, to_json(responses).dump()).bind(5, now).bind(6, now).run();
-  return sqlite3_last_insert_rowid(db_);
+  std::vector<std::int64_t> ids;
+  exec("BEGIN IMMEDIATE");
+  try {
+    const std::string now = utc_now();
+    for (std::size_t i = 0; i < values.size(); ++i) {
+      Statement s(db_,
+                  "INSERT INTO points (stage, iteration, point_values, status, attempts, responses, diagnostics, "
+                  "message, wall_seconds, host, created, finished) VALUES (?, ?, ?, 'done', 0, ?, 'null', '', 0, '', ?, ?)",
+                  path_);
+      s.bind(1, stage).bind(2, static_cast<int>(i)).bind(3, to_json(values[i]).dump()).bind(4, to_json(responses[i]).dump())
+          .bind(5, now).bind(6, now).run();
+      ids.push_back(sqlite3_last_insert_rowid(db_));
+    }
+    exec("COMMIT");
+  } catch (...) {
+    sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+    throw;
+  }
+  return ids;
 }
 
 std::vector<PointRecord> Store::points() const {

@@ -75,9 +75,9 @@ class Store {
   // Inserts pending points in one transaction; returns their ids in order.
   std::vector<std::int64_t> add_points(const std::string& stage, const std::vector<fe_backend::NamedValues>& values,
                                        int first_iteration = 0);
-  // Inserts an already-evaluated point (an imported design row).
-  std::int64_t add_done(const std::string& stage, int iteration, const fe_backend::NamedValues& values,
-                        const fe_backend::NamedValues& responses);
+  // Inserts already-evaluated points (an imported design), all in one transaction; iteration = row.
+  std::vector<std::int64_t> add_done(const std::string& stage, const std::vector<fe_backend::NamedValues>& values,
+                                     const std::vector<fe_backend::NamedValues>& responses);
   std::vector<PointRecord> points() const;  // ordered by id
   std::optional<PointRecord> point(std::int64_t id) const;
   std::optional<PointRecord> find(const std::string& stage, int iteration) const;

@@ -198,3 +198,59 @@ TEST(StudyEndToEnd, FailedPointsAreRetriedRecordedAndExcluded) {
   EXPECT_NE(failed_csv.find("exit status 2"), std::string::npos);
   fs::remove_all(dir);
 }
+
+TEST(StudyEndToEnd, AugmentImportsFinishedPointsAndFillsAroundThem) {
+  const fs::path dir = temp_dir("augment");
+  // Five earlier evaluations with deliberately "foreign" responses (y = 100 + row): if the study
+  // re-evaluated them with the function, the stored values would change.
+  {
+    std::ofstream csv(dir / "earlier.csv");
+    csv << "x1,x2,x3,y\n";
+    for (int i = 0; i < 5; ++i) csv << -2.5 + i << "," << 0.3 * i << "," << 1.0 - 0.4 * i << "," << 100 + i << "\n";
+  }
+  std::ofstream(dir / "s.toml") << "[study]\noutput = 'out'\n[doe]\nmethod = 'lhs'\npoints = 12\nseed = 4\n"
+                                   "augment = 'earlier.csv'\n[backend]\ntype = 'analytic'\nfunction = 'ishigami'\n"
+                                   "[verification]\nbudget = 0\n[sobol]\nenabled = false\n";
+  const auto def = study::load_study(dir / "s.toml");
+  study::RunOptions options;
+  options.progress = 0;
+  options.analysis = false;
+  const auto summary = study::run_study(def, options);
+  EXPECT_EQ(summary.evaluated, 12);  // only the new points
+  const auto store = study::Store::open_existing(dir / "out");
+  const auto points = store.points();
+  ASSERT_EQ(points.size(), 17u);
+  fe_backend::AnalyticBackend ishigami(fe_backend::parse_analytic_spec("ishigami"));
+  int imported = 0;
+  std::vector<double> x1_new;
+  for (const auto& p : points) {
+    EXPECT_EQ(p.status, study::PointStatus::done);
+    if (p.stage == "import") {
+      EXPECT_EQ(p.responses.at("y"), 100.0 + p.iteration);
+      EXPECT_EQ(p.values.at("x1"), -2.5 + p.iteration);
+      EXPECT_EQ(p.attempts, 0);
+      ++imported;
+    } else {
+      EXPECT_EQ(p.stage, "doe");
+      EXPECT_EQ(p.responses.at("y"), ishigami.evaluate(p.values).responses.at("y"));
+      x1_new.push_back(p.values.at("x1"));
+    }
+  }
+  EXPECT_EQ(imported, 5);
+  // The new points are a Latin hypercube of 12 in x1: one per stratum of width 2 pi / 12.
+  std::vector<int> strata(12, 0);
+  for (double x : x1_new) ++strata[std::min(11, static_cast<int>((x + M_PI) / (2 * M_PI) * 12))];
+  for (int s : strata) EXPECT_EQ(s, 1);
+  // A row outside the bounds is an error naming the file and the row, before any evaluation.
+  std::ofstream(dir / "bad.csv") << "x1,x2,x3\n0,0,0\n0,9,0\n";
+  std::ofstream(dir / "bad.toml") << "[study]\noutput = 'bad-out'\n[doe]\npoints = 4\naugment = 'bad.csv'\n"
+                                     "[backend]\ntype = 'analytic'\nfunction = 'ishigami'\n";
+  try {
+    study::run_study(study::load_study(dir / "bad.toml"), options);
+    FAIL() << "accepted a design row outside the bounds";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.csv: row 2, column x2"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(dir / "bad-out"));
+  fs::remove_all(dir);
+}
