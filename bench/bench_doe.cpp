@@ -32,12 +32,14 @@ double median(std::vector<double> v) {
 
 void run(const std::string& label, doe::Options o, int seeds) {
   std::vector<double> dmin, phi, cd2, wall, cpu;
+  int limited = 0;
   for (int s = 1; s <= seeds; ++s) {
     o.seed = static_cast<std::uint64_t>(s);
     doe::Summary summary;
     const auto c0 = std::clock();
     const auto t0 = std::chrono::steady_clock::now();
-    const auto x = doe::generate(5, o);
+    const auto x = doe::generate(5, o, &summary);
+    limited += summary.time_limit_reached;
     const double w = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const double c = static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
     const auto m = doe::design_metrics(x, 50);
@@ -45,9 +47,11 @@ void run(const std::string& label, doe::Options o, int seeds) {
                 m.min_distance, m.phi_p, m.cd2, w, c);
     dmin.push_back(m.min_distance), phi.push_back(m.phi_p), cd2.push_back(m.cd2), wall.push_back(w), cpu.push_back(c);
   }
-  std::printf("%-24s median   min_distance %.4f  phi_p %.4f  cd2 %.4f  %.2f s wall  %.2f s cpu  (worst min_distance %.4f)\n\n",
+  std::printf("%-24s median   min_distance %.4f  phi_p %.4f  cd2 %.4f  %.2f s wall  %.2f s cpu  (worst min_distance %.4f)\n",
               label.c_str(), median(dmin), median(phi), median(cd2), median(wall), median(cpu),
               *std::min_element(dmin.begin(), dmin.end()));
+  std::printf("%-24s %d of %d runs stopped by the %.0f s wall-clock limit (a loaded machine)\n\n", "", limited, seeds,
+              o.time_limit_seconds);
 }
 
 }  // namespace
