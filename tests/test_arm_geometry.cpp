@@ -124,6 +124,23 @@ TEST(Laplace, BentTubeFollowsTheCentrelineOfTheTorus) {
   EXPECT_LT(sum / mesh.num_tets(), 1.5);
 }
 
+TEST(ArmGeometry, TubeRejectsBadSpecs) {
+  arm::TubeSpec spec;
+  spec.name = "bad";
+  spec.control = {{0, 0, 0}, {0, 0, 0}, {0, -50, 0}};
+  EXPECT_THROW(arm::Tube{spec}, std::invalid_argument);   // coincident control points
+  spec.control = {{0, 0, 0}, {0, -50, 0}};
+  spec.belly = {0.0, 3.0};
+  EXPECT_THROW(arm::Tube{spec}, std::invalid_argument);   // zero section
+  spec.belly = {3.0, 3.0};
+  spec.region_fraction = {0.1, 0.1, 0.5, 0.1, 0.1};
+  EXPECT_THROW(arm::Tube{spec}, std::invalid_argument);   // fractions sum to 0.9
+  spec.region_fraction = {0.1, 0.1, 0.6, 0.1, 0.1};
+  const arm::Tube ok(spec);
+  EXPECT_NEAR(ok.length(), 50.0, 1e-9);
+  EXPECT_THROW(arm::mesh_tube(ok, {2, 3}), std::invalid_argument);   // fewer layers than regions
+}
+
 TEST(Laplace, BadInputIsRejected) {
   const fe::Mesh box = fe::box_mesh({0, 0, 0}, {1, 1, 1}, 2, 2, 2);
   EXPECT_THROW(fe::solve_laplace(box.nodes, box.tets, {}, box.node_set("zmax")), std::invalid_argument);

@@ -69,6 +69,13 @@ double Section::area() const { return kPi * wide * thin; }
 
 Tube::Tube(const TubeSpec& spec, int samples) : spec_(spec) {
   if (spec.control.size() < 2) throw std::invalid_argument("tube '" + spec.name + "': need at least two control points");
+  for (std::size_t i = 1; i < spec.control.size(); ++i)
+    if (!((spec.control[i] - spec.control[i - 1]).norm() > 1e-6))
+      throw std::invalid_argument("tube '" + spec.name + "': control points " + std::to_string(i - 1) + " and " +
+                                  std::to_string(i) + " coincide");
+  for (const Section* sec : {&spec.belly, &spec.tendon_proximal, &spec.tendon_distal})
+    if (!(sec->wide > 0 && sec->thin > 0))
+      throw std::invalid_argument("tube '" + spec.name + "': section semi-axes must be positive");
   double sum = 0.0;
   for (double f : spec.region_fraction) {
     if (!(f > 0)) throw std::invalid_argument("tube '" + spec.name + "': region fractions must be positive");
