@@ -1,4 +1,4 @@
-// bench_arm [coarse|medium|fine ...] [--prestretch an=..,bi=..,ba=..,br=..,tr=..]
+// bench_arm [coarse|medium|fine ...] [--prestretch an=..,bi=..,ba=..,br=..,tr=..] [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
 // solves, peak RSS. Goals (issue 4): coarse <= 5 s on one core, medium <= 60 s, fine <= 1 h.
@@ -17,9 +17,11 @@ using namespace prestretch;
 int main(int argc, char** argv) {
   std::vector<std::string> levels;
   std::string pre = "an=0.41137,bi=0.1574,ba=0.35413,br=0.19412,tr=0.4252";
+  bool verbose = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--prestretch" && i + 1 < argc) pre = argv[++i];
+    else if (a == "--verbose") verbose = true;
     else levels.push_back(a);
   }
   if (levels.empty()) levels = {"coarse"};
@@ -31,7 +33,9 @@ int main(int argc, char** argv) {
       o.level = arm::parse_mesh_level(level);
       const arm::ArmModel model = arm::build_arm(o);
       const double build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      const arm::ProtocolSummary s = arm::run_protocol(model, p);
+      arm::ProtocolOptions po;
+      po.solver.verbose = verbose;   // one line per increment on stderr
+      const arm::ProtocolSummary s = arm::run_protocol(model, p, po);
       int newton = 0, solves = 0;
       for (const auto& st : s.steps) {
         newton += st.newton_iterations;
