@@ -54,9 +54,6 @@ prestretch_test(test_fe_locking SOURCES test_fe_locking.cpp support/calculix.cpp
 # --- elbow (line-of-action yardstick) ---
 prestretch_test(test_line_of_action SOURCES test_line_of_action.cpp LIBS prestretch::arm)
 
-# --- elbow (line-of-action yardstick) ---
-prestretch_test(test_line_of_action SOURCES test_line_of_action.cpp LIBS prestretch::arm)
-
 # --- arm ---
 prestretch_test(test_arm_contact SOURCES test_arm_contact.cpp LIBS prestretch::fe)
 prestretch_test(test_arm_protocol SOURCES test_arm_protocol.cpp LIBS prestretch::arm LABELS slow)
