@@ -180,7 +180,7 @@ def main():
     cam.SetPosition(fp[0], fp[1], fp[2] + dist)
     cam.SetViewUp(0, 1, 0)
     renderer.ResetCamera()
-    cam.Zoom(1.15)
+    cam.Zoom(0.95)
 
     w, h = (int(v) for v in args.size.split("x"))
     window = vtk.vtkRenderWindow()
