@@ -12,6 +12,7 @@
 #include "doe/design.hpp"
 #include "fe_backend/analytic.hpp"
 #include "fe_backend/backend.hpp"
+#include "fe_backend/registry.hpp"
 #include "fe_backend/surrogate_backend.hpp"
 #include "optimizer/slsqp.hpp"
 

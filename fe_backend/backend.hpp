@@ -40,11 +40,7 @@ class Backend {
   virtual std::vector<Evaluation> evaluate_batch(const std::vector<NamedValues>& points);
 };
 
-// Backend specs accepted on every evaluating subcommand:
-//   analytic:ishigami | analytic:sobol-g:a=0,1,4.5,9,99 | analytic:friedman
-//   model:FILE.json            a fitted surrogate
-//   batch:'CMD {in} {out}'     a program run once over a CSV of points
-// Throws std::invalid_argument naming the spec for anything unknown or malformed.
-std::unique_ptr<Backend> make_backend(std::string_view spec);
+// make_backend(spec), which maps a spec string to any of these, is in fe_backend/registry.hpp
+// (library prestretch::backends, which also knows the elbow models).
 
 }  // namespace prestretch::fe_backend

@@ -1,9 +1,11 @@
-// make_backend(spec): the one place that maps a backend spec string to an implementation.
+#include "fe_backend/registry.hpp"
+
 #include <stdexcept>
 #include <string>
 
 #include "fe_backend/analytic.hpp"
-#include "fe_backend/backend.hpp"
+#include "fe_backend/arm/arm_backend.hpp"
+#include "fe_backend/arm/line_of_action.hpp"
 #include "fe_backend/batch_command.hpp"
 #include "fe_backend/surrogate_backend.hpp"
 
@@ -12,12 +14,15 @@ namespace prestretch::fe_backend {
 namespace {
 constexpr const char* kValidSchemes =
     "valid backends: analytic:ishigami, analytic:sobol-g:a=A1,A2,..., analytic:friedman, "
-    "model:FILE.json, batch:'PROGRAM ARGS {in} {out}', batch:sh:'SCRIPT {in} {out}'";
+    "analytic:elbow-line, arm[:coarse|medium|fine[,OPTIONS]], model:FILE.json, batch:'PROGRAM ARGS {in} {out}', batch:sh:'SCRIPT {in} {out}'";
 }
 
 std::unique_ptr<Backend> make_backend(std::string_view spec) {
   const std::string s(spec);
   try {
+    if (spec == "analytic:elbow-line") return std::make_unique<arm::LineOfActionBackend>();
+    if (spec == "arm") return arm::make_arm_backend("");
+    if (spec.starts_with("arm:")) return arm::make_arm_backend(spec.substr(4));
     if (spec.starts_with("analytic:")) return std::make_unique<AnalyticBackend>(parse_analytic_spec(spec.substr(9)));
     if (spec.starts_with("model:")) {
       const std::string file(spec.substr(6));

@@ -2,7 +2,7 @@
 prestretch_library(study
   SOURCES study_file.cpp store.cpp runner.cpp analysis.cpp report.cpp distributed.cpp
   HEADERS study_file.hpp store.hpp runner.hpp analysis.hpp report.hpp distributed.hpp
-  PUBLIC_LIBS prestretch::doe prestretch::fe_backend prestretch::surrogate prestretch::sensitivity
+  PUBLIC_LIBS prestretch::doe prestretch::fe_backend prestretch::backends prestretch::surrogate prestretch::sensitivity
               prestretch::optimizer nlohmann_json::nlohmann_json
   PRIVATE_LIBS tomlplusplus::tomlplusplus SQLite::SQLite3 Threads::Threads)
 # mpirun -n N prestretch study run: optional, used when OpenMPI (libopenmpi-dev) is installed.

@@ -17,6 +17,7 @@
 #include "doe/sampling.hpp"
 #include "doe/table.hpp"
 #include "fe_backend/command.hpp"
+#include "fe_backend/registry.hpp"
 #include "study/analysis.hpp"
 #include "study/distributed.hpp"
 #include <deque>

@@ -32,7 +32,7 @@ prestretch_test(test_rbf SOURCES test_rbf.cpp LIBS prestretch::surrogate)
 prestretch_cli_test(cli_surrogate cli_surrogate.sh)
 
 # --- sensitivity, optimizer, backends ---
-prestretch_test(test_backends SOURCES test_backends.cpp LIBS prestretch::fe_backend)
+prestretch_test(test_backends SOURCES test_backends.cpp LIBS prestretch::backends)
 prestretch_test(test_sobol SOURCES test_sobol.cpp LIBS prestretch::sensitivity prestretch::fe_backend)
 prestretch_test(test_optimizer SOURCES test_optimizer.cpp LIBS prestretch::optimizer)
 prestretch_cli_test(cli_sobol cli_sobol.sh)
@@ -52,7 +52,7 @@ prestretch_test(test_fe_homogeneous SOURCES test_fe_homogeneous.cpp LIBS prestre
 prestretch_test(test_fe_locking SOURCES test_fe_locking.cpp support/calculix.cpp LIBS prestretch::fe LABELS slow)
 
 # --- elbow (line-of-action yardstick) ---
-prestretch_test(test_line_of_action SOURCES test_line_of_action.cpp LIBS prestretch::arm)
+prestretch_test(test_line_of_action SOURCES test_line_of_action.cpp LIBS prestretch::backends)
 
 # --- arm ---
 prestretch_test(test_arm_contact SOURCES test_arm_contact.cpp LIBS prestretch::fe)

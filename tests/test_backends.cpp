@@ -12,6 +12,7 @@
 #include "doe/sobol_sequence.hpp"
 #include "fe_backend/analytic.hpp"
 #include "fe_backend/batch_command.hpp"
+#include "fe_backend/registry.hpp"
 
 namespace fb = prestretch::fe_backend;
 namespace fs = std::filesystem;

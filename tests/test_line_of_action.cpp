@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "fe_backend/arm/line_of_action.hpp"
+#include "fe_backend/registry.hpp"
 
 using namespace prestretch;
 using namespace prestretch::arm;
@@ -95,4 +96,13 @@ TEST(LineOfAction, BackendRangeContainsTheTarget) {
   const auto missing = backend.evaluate({{"an", 0.1}});
   EXPECT_EQ(missing.status, fe_backend::Status::failed);
   EXPECT_NE(missing.message.find("bi"), std::string::npos);
+}
+
+TEST(LineOfAction, ReachableThroughMakeBackend) {
+  auto backend = fe_backend::make_backend("analytic:elbow-line");
+  ASSERT_EQ(backend->name(), "analytic:elbow-line");
+  const auto e = backend->evaluate({{"an", 0.41137}, {"bi", 0.1574}, {"ba", 0.35413}, {"br", 0.19412}, {"tr", 0.4252}});
+  ASSERT_EQ(e.status, fe_backend::Status::ok) << e.message;
+  EXPECT_NEAR(e.responses.at("r"), run_protocol(ElbowGeometry::standard(), kPaperOptimum).r, 1e-15);
+  EXPECT_THROW(fe_backend::make_backend("arm:nonsense-level"), std::invalid_argument);
 }
