@@ -337,7 +337,8 @@ ReportSummary write_report(const fs::path& output_dir, const StudyDefinition& de
         int k = 0;
         for (const auto& st : p.diagnostics["steps"]) {
           if (!st.is_object() || !st.contains("theta") || !st["theta"].is_number()) continue;
-          c << ++k << "," << csv_field(st.value("name", std::string("step ") + std::to_string(k))) << ","
+          ++k;
+          c << k << "," << csv_field(st.value("name", std::string("step ") + std::to_string(k))) << ","
             << num(st["theta"].get<double>()) << "\n";
         }
         if (k == 0) break;

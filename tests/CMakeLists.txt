@@ -61,6 +61,7 @@ prestretch_test(test_arm_geometry SOURCES test_arm_geometry.cpp LIBS prestretch:
 prestretch_test(test_arm_geometry_fine SOURCES test_arm_geometry_fine.cpp LIBS prestretch::arm LABELS slow)
 
 # --- study ---
+prestretch_cli_test(example_elbow example_elbow.sh)
 prestretch_test(test_study_file SOURCES test_study_file.cpp LIBS prestretch::study)
 prestretch_test(test_store SOURCES test_store.cpp LIBS prestretch::study SQLite::SQLite3)
 prestretch_test(test_command_backend SOURCES test_command_backend.cpp LIBS prestretch::fe_backend)
