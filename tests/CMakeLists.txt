@@ -21,6 +21,8 @@ endfunction()
 
 add_test(NAME layering COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_layering.sh ${PROJECT_SOURCE_DIR})
 
+add_test(NAME readme_packages COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_readme_packages.sh ${PROJECT_SOURCE_DIR})
+
 # --- doe ---
 prestretch_test(test_design_table SOURCES test_design_table.cpp LIBS prestretch::doe)
 prestretch_test(test_doe_sobol SOURCES test_doe_sobol.cpp LIBS prestretch::doe)
