@@ -261,39 +261,9 @@ fe::Mesh mesh_tube(const Tube& tube, const TubeResolution& res) {
   const std::string& name = tube.spec().name;
   if (res.rings < 1 || res.layers < 5)
     throw std::invalid_argument("tube '" + name + "': need rings >= 1 and layers >= 5");
-  // Unit disc: ring m holds 6m nodes (near-equilateral triangles), 6 M² triangles, CCW.
-  const int M = res.rings;
-  std::vector<Eigen::Vector2d> disc{Eigen::Vector2d::Zero()};
-  std::vector<int> ring_start{0};
-  for (int m = 1; m <= M; ++m) {
-    ring_start.push_back(static_cast<int>(disc.size()));
-    for (int k = 0; k < 6 * m; ++k) {
-      const double a = 2.0 * kPi * k / (6.0 * m);
-      disc.emplace_back(double(m) / M * std::cos(a), double(m) / M * std::sin(a));
-    }
-  }
-  std::vector<std::array<int, 3>> tris;
-  auto add_tri = [&](int a, int b, int c) {
-    const Eigen::Vector2d u = disc[b] - disc[a], v = disc[c] - disc[a];
-    if (u.x() * v.y() - u.y() * v.x() < 0) std::swap(b, c);
-    tris.push_back({a, b, c});
-  };
-  for (int k = 0; k < 6; ++k) add_tri(0, ring_start[1] + k, ring_start[1] + (k + 1) % 6);
-  for (int m = 2; m <= M; ++m) {
-    const int ni = 6 * (m - 1), no = 6 * m;
-    int i = 0, j = 0;
-    while (i < ni || j < no) {
-      const double ai = double(i + 1) / ni, aj = double(j + 1) / no;
-      const int inner = ring_start[m - 1] + i % ni, outer = ring_start[m] + j % no;
-      if (j < no && (i >= ni || aj <= ai)) {
-        add_tri(inner, outer, ring_start[m] + (j + 1) % no);
-        ++j;
-      } else {
-        add_tri(inner, outer, ring_start[m - 1] + (i + 1) % ni);
-        ++i;
-      }
-    }
-  }
+  const fe::DiscTriangulation unit = fe::unit_disc(res.rings);
+  const auto& disc = unit.points;
+  const auto& tris = unit.triangles;
 
   // Axial layers: each region gets layers in proportion to ∫ ds / sqrt(wide thin) (thin tendons
   // get thinner layers, keeping the element aspect ratio even), at least one, largest remainder.

@@ -492,33 +492,25 @@ Mesh box_mesh(const Eigen::Vector3d& lower, const Eigen::Vector3d& upper, int nx
   return mesh;
 }
 
-Mesh spindle_mesh(const SpindleOptions& o) {
-  if (!(o.length > 0 && o.belly_radius > 0 && o.tendon_radius > 0 && o.tendon_radius <= o.belly_radius))
-    throw std::invalid_argument("spindle_mesh: need length > 0 and 0 < tendon_radius <= belly_radius");
-  if (!(o.tendon_fraction > 0 && o.transition_fraction > 0 && 2 * (o.tendon_fraction + o.transition_fraction) < 1))
-    throw std::invalid_argument("spindle_mesh: need tendon_fraction, transition_fraction > 0 with 2 (sum) < 1");
-  if (!(o.refinement > 0 && o.refinement < 100)) throw std::invalid_argument("spindle_mesh: refinement must be in (0, 100)");
-
-  // Cross-section: unit disk in M concentric rings, ring m with 6m nodes (a hexagonal pattern,
-  // near-equilateral triangles), 6 M² triangles, counter-clockwise.
-  const int M = std::max(1, static_cast<int>(std::lround(3.0 * o.refinement)));
-  std::vector<Eigen::Vector2d> disk{Eigen::Vector2d::Zero()};
+DiscTriangulation unit_disc(int rings) {
+  if (rings < 1) throw std::invalid_argument("unit_disc: need at least one ring");
+  DiscTriangulation d;
+  d.points.push_back(Eigen::Vector2d::Zero());
   std::vector<int> ring_start{0};
-  for (int m = 1; m <= M; ++m) {
-    ring_start.push_back(static_cast<int>(disk.size()));
+  for (int m = 1; m <= rings; ++m) {
+    ring_start.push_back(static_cast<int>(d.points.size()));
     for (int k = 0; k < 6 * m; ++k) {
       const double a = 2.0 * M_PI * k / (6.0 * m);
-      disk.emplace_back(double(m) / M * std::cos(a), double(m) / M * std::sin(a));
+      d.points.emplace_back(double(m) / rings * std::cos(a), double(m) / rings * std::sin(a));
     }
   }
-  std::vector<std::array<int, 3>> tris;
   auto add_tri = [&](int a, int b, int c) {
-    const Eigen::Vector2d u = disk[b] - disk[a], v = disk[c] - disk[a];
+    const Eigen::Vector2d u = d.points[b] - d.points[a], v = d.points[c] - d.points[a];
     if (u.x() * v.y() - u.y() * v.x() < 0) std::swap(b, c);
-    tris.push_back({a, b, c});
+    d.triangles.push_back({a, b, c});
   };
   for (int k = 0; k < 6; ++k) add_tri(0, ring_start[1] + k, ring_start[1] + (k + 1) % 6);
-  for (int m = 2; m <= M; ++m) {
+  for (int m = 2; m <= rings; ++m) {
     // Zip ring m−1 (inner, 6(m−1) nodes) and ring m (outer, 6m) by angle.
     const int ni = 6 * (m - 1), no = 6 * m;
     int i = 0, j = 0;
@@ -534,6 +526,20 @@ Mesh spindle_mesh(const SpindleOptions& o) {
       }
     }
   }
+  return d;
+}
+
+Mesh spindle_mesh(const SpindleOptions& o) {
+  if (!(o.length > 0 && o.belly_radius > 0 && o.tendon_radius > 0 && o.tendon_radius <= o.belly_radius))
+    throw std::invalid_argument("spindle_mesh: need length > 0 and 0 < tendon_radius <= belly_radius");
+  if (!(o.tendon_fraction > 0 && o.transition_fraction > 0 && 2 * (o.tendon_fraction + o.transition_fraction) < 1))
+    throw std::invalid_argument("spindle_mesh: need tendon_fraction, transition_fraction > 0 with 2 (sum) < 1");
+  if (!(o.refinement > 0 && o.refinement < 100)) throw std::invalid_argument("spindle_mesh: refinement must be in (0, 100)");
+
+  const int M = std::max(1, static_cast<int>(std::lround(3.0 * o.refinement)));
+  const DiscTriangulation disc = unit_disc(M);
+  const auto& disk = disc.points;
+  const auto& tris = disc.triangles;
 
   // Axial layers: boundaries at the region interfaces; spacing ≈ 2 r(z) / M so that elements keep
   // an aspect ratio near 2 from the thin tendons to the belly.

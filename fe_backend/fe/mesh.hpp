@@ -39,6 +39,15 @@ Mesh read_gmsh(const std::filesystem::path& path);
 // "solid"; node and face sets "xmin", "xmax", "ymin", "ymax", "zmin", "zmax".
 Mesh box_mesh(const Eigen::Vector3d& lower, const Eigen::Vector3d& upper, int nx, int ny, int nz);
 
+// The unit disc in `rings` concentric rings, ring m holding 6m nodes (a hexagonal pattern of
+// near-equilateral triangles): 6 rings² counter-clockwise triangles. The cross-section of the
+// swept meshes (spindle, muscle tubes).
+struct DiscTriangulation {
+  std::vector<Eigen::Vector2d> points;
+  std::vector<std::array<int, 3>> triangles;
+};
+DiscTriangulation unit_disc(int rings);
+
 // A spindle (fusiform muscle) along +z of the given length and belly radius (mm), tapering to
 // tendon radius at both ends. Regions "tendon_proximal", "transition_proximal", "belly",
 // "transition_distal", "tendon_distal"; node sets "origin" (z = 0 end) and "insertion" (z = length).
