@@ -231,8 +231,11 @@ class NewtonSolver {
         }
       }
     } else {
-      record.message = std::string(KINGetReturnFlagName(flag)) +
+      // KINGetReturnFlagName returns a malloc'd string that the caller owns.
+      char* flag_name = KINGetReturnFlagName(flag);
+      record.message = std::string(flag_name ? flag_name : "KINSOL failure") +
                        (ctx_.error.empty() ? "" : ": " + ctx_.error);
+      std::free(flag_name);
     }
     if (ok) z = z_new;
     record.converged = ok;
