@@ -324,16 +324,9 @@ fe::Mesh mesh_tube(const Tube& tube, const TubeResolution& res) {
       mesh.nodes.col(l * nd + i) = tube.point(zs[l], disc[i].x(), disc[i].y());
       straight.col(l * nd + i) = Eigen::Vector3d(disc[i].x(), disc[i].y(), zs[l]);
     }
-  // Prisms in 3 tets, the quad faces split through the vertex with the smallest global index
-  // (Dompierre et al. 1999), so that neighbouring prisms split shared faces alike.
   for (int l = 0; l + 1 < nl; ++l)
     for (const auto& tri : tris) {
-      std::array<int, 3> v = tri;
-      std::sort(v.begin(), v.end());
-      const int i0 = l * nd + v[0], j0 = l * nd + v[1], k0 = l * nd + v[2];
-      const int i1 = i0 + nd, j1 = j0 + nd, k1 = k0 + nd;
-      for (std::array<int, 4> t : {std::array<int, 4>{i0, j0, k0, k1}, std::array<int, 4>{i0, j0, j1, k1},
-                                   std::array<int, 4>{i0, i1, j1, k1}}) {
+      for (std::array<int, 4> t : fe::prism_tets(tri, l, nd)) {
         if (fe::tet_volume(straight, t) < 0.0) std::swap(t[1], t[2]);
         if (!(fe::tet_volume(mesh.nodes, t) > 0.0))
           throw std::runtime_error("tube '" + name + "': the sweep inverts an element at arc length " +

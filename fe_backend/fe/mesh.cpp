@@ -492,6 +492,16 @@ Mesh box_mesh(const Eigen::Vector3d& lower, const Eigen::Vector3d& upper, int nx
   return mesh;
 }
 
+std::array<std::array<int, 4>, 3> prism_tets(const std::array<int, 3>& tri, int layer, int nodes_per_layer) {
+  std::array<int, 3> v = tri;
+  std::sort(v.begin(), v.end());
+  const int i0 = layer * nodes_per_layer + v[0], j0 = layer * nodes_per_layer + v[1],
+            k0 = layer * nodes_per_layer + v[2];
+  const int i1 = i0 + nodes_per_layer, j1 = j0 + nodes_per_layer, k1 = k0 + nodes_per_layer;
+  return {std::array<int, 4>{i0, j0, k0, k1}, std::array<int, 4>{i0, j0, j1, k1},
+          std::array<int, 4>{i0, i1, j1, k1}};
+}
+
 DiscTriangulation unit_disc(int rings) {
   if (rings < 1) throw std::invalid_argument("unit_disc: need at least one ring");
   DiscTriangulation d;
@@ -583,16 +593,9 @@ Mesh spindle_mesh(const SpindleOptions& o) {
     const double r = radius(zs[l]);
     for (int i = 0; i < nd; ++i) mesh.nodes.col(l * nd + i) = Eigen::Vector3d(r * disk[i].x(), r * disk[i].y(), zs[l]);
   }
-  // Each prism (triangle × layer) in 3 tets, its quad faces split through the vertex with the
-  // smallest global index (Dompierre et al. 1999): shared faces get the same diagonal.
   for (int l = 0; l + 1 < nl; ++l)
     for (const auto& tri : tris) {
-      std::array<int, 3> v = tri;
-      std::sort(v.begin(), v.end());
-      const int i0 = l * nd + v[0], j0 = l * nd + v[1], k0 = l * nd + v[2];
-      const int i1 = i0 + nd, j1 = j0 + nd, k1 = k0 + nd;
-      for (std::array<int, 4> t : {std::array<int, 4>{i0, j0, k0, k1}, std::array<int, 4>{i0, j0, j1, k1},
-                                   std::array<int, 4>{i0, i1, j1, k1}}) {
+      for (std::array<int, 4> t : prism_tets(tri, l, nd)) {
         if (tet_volume(mesh.nodes, t) < 0.0) std::swap(t[1], t[2]);
         mesh.tets.push_back(t);
         mesh.tet_region.push_back(layer_region[l]);

@@ -48,6 +48,12 @@ struct DiscTriangulation {
 };
 DiscTriangulation unit_disc(int rings);
 
+// The 3 tets of the prism between triangle `tri` on layer `layer` and its copy on layer + 1 of a
+// swept mesh with `nodes_per_layer` nodes per layer. Quad faces are split through the vertex with
+// the smallest global index (Dompierre et al. 1999), so neighbouring prisms split shared faces
+// alike. Orientation is left to the caller.
+std::array<std::array<int, 4>, 3> prism_tets(const std::array<int, 3>& tri, int layer, int nodes_per_layer);
+
 // A spindle (fusiform muscle) along +z of the given length and belly radius (mm), tapering to
 // tendon radius at both ends. Regions "tendon_proximal", "transition_proximal", "belly",
 // "transition_distal", "tendon_distal"; node sets "origin" (z = 0 end) and "insertion" (z = length).
