@@ -3,21 +3,37 @@
 #include <cholmod.h>
 
 #include <Eigen/SparseLU>
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <vector>
 
 namespace prestretch::fe {
 
+namespace {
+
+double dot(const std::vector<double>& a, const std::vector<double>& b) {
+  double s = 0.0;
+  for (std::size_t i = 0; i < a.size(); ++i) s += a[i] * b[i];
+  return s;
+}
+
+}  // namespace
+
 struct CholmodSolver::Impl {
   cholmod_common common{};
   cholmod_common ldl_common{};
-  cholmod_factor* L = nullptr;       // supernodal LLᵀ
+  cholmod_factor* L = nullptr;       // supernodal LLᵀ (of K, or of the shifted K)
   cholmod_factor* LDL = nullptr;     // simplicial LDLᵀ fallback
   cholmod_sparse* A = nullptr;       // points to header once a pattern is set
+  cholmod_sparse header{};
   std::vector<int> col_ptr, row_idx; // owned copies (CHOLMOD wants non-const pointers)
-  enum class Active { none, llt, ldlt, lu } active = Active::none;
+  UpperMatrix indefinite;            // K itself while a shifted factor stands in for it
+  std::vector<double> shifted;       // K + σ diag|K|
+  enum class Active { none, llt, shifted, ldlt, lu } active = Active::none;
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
   int n = 0;
+  double shift_hint = 0.0;           // σ to try first at the next indefinite tangent
 
   Impl() {
     cholmod_start(&common);
@@ -63,10 +79,105 @@ struct CholmodSolver::Impl {
     header.packed = 1;
     A = &header;
   }
-  cholmod_sparse header{};
+
+  bool factor_llt(double* x) {
+    A->x = x;
+    const int ok = cholmod_factorize(A, L, &common);
+    return ok && common.status == CHOLMOD_OK && L->minor == L->n;
+  }
+
+  bool factor_ldlt(double* x) {
+    A->x = x;
+    if (!LDL) LDL = cholmod_analyze(A, &ldl_common);
+    return LDL && cholmod_factorize(A, LDL, &ldl_common) && ldl_common.status == CHOLMOD_OK &&
+           LDL->minor == LDL->n;
+  }
+
+  bool factor_solve(cholmod_factor* F, cholmod_common* c, const double* b, double* x) {
+    cholmod_dense* B = cholmod_allocate_dense(n, 1, n, CHOLMOD_REAL, c);
+    if (!B) return false;
+    std::memcpy(B->x, b, sizeof(double) * n);
+    cholmod_dense* X = cholmod_solve(CHOLMOD_A, F, B, c);
+    cholmod_free_dense(&B, c);
+    if (!X) return false;
+    std::memcpy(x, X->x, sizeof(double) * n);
+    cholmod_free_dense(&X, c);
+    return true;
+  }
+
+  // Preconditioned MINRES for K x = b with the shifted factor as the (SPD) preconditioner, in the
+  // form of Paige & Saunders (1975). Writes the last iterate to x_out, its relative true residual
+  // to *relative_residual, and returns the iteration count.
+  int minres(const double* b, double* x_out, double tolerance, int max_iterations,
+             double* relative_residual) {
+    std::vector<double> x(n, 0.0), r1(b, b + n), r2(b, b + n), y(n), v(n), w(n, 0.0), w1(n),
+        w2(n, 0.0), Av(n);
+    *relative_residual = 1.0;
+    if (!factor_solve(L, &common, r1.data(), y.data())) return 0;
+    const double bnorm = std::sqrt(dot(r1, r1));
+    if (bnorm == 0.0) {
+      std::fill(x_out, x_out + n, 0.0);
+      *relative_residual = 0.0;
+      return 0;
+    }
+    const double beta1 = std::sqrt(std::max(dot(r1, y), 0.0));
+    double beta = beta1, oldb = 0.0, dbar = 0.0, epsln = 0.0, phibar = beta1, cs = -1.0, sn = 0.0;
+    int it = 0;
+    auto true_residual = [&] {
+      indefinite.multiply(x.data(), Av.data());
+      double s = 0.0;
+      for (int i = 0; i < n; ++i) s += (b[i] - Av[i]) * (b[i] - Av[i]);
+      return std::sqrt(s) / bnorm;
+    };
+    bool converged = false;
+    while (it < max_iterations && beta > 0.0) {
+      ++it;
+      for (int i = 0; i < n; ++i) v[i] = y[i] / beta;
+      indefinite.multiply(v.data(), y.data());
+      if (it >= 2)
+        for (int i = 0; i < n; ++i) y[i] -= (beta / oldb) * r1[i];
+      const double alfa = dot(v, y);
+      for (int i = 0; i < n; ++i) y[i] -= (alfa / beta) * r2[i];
+      r1.swap(r2);
+      r2 = y;
+      if (!factor_solve(L, &common, r2.data(), y.data())) return it;
+      oldb = beta;
+      beta = std::sqrt(std::max(dot(r2, y), 0.0));
+      const double oldeps = epsln;
+      const double delta = cs * dbar + sn * alfa;
+      const double gbar = sn * dbar - cs * alfa;
+      epsln = sn * beta;
+      dbar = -cs * beta;
+      const double gamma = std::max(std::hypot(gbar, beta), 1e-300);
+      cs = gbar / gamma;
+      sn = beta / gamma;
+      const double phi = cs * phibar;
+      phibar = sn * phibar;
+      w1.swap(w2);   // w1 <- w2
+      w2.swap(w);    // w2 <- w
+      for (int i = 0; i < n; ++i) {
+        w[i] = (v[i] - oldeps * w1[i] - delta * w2[i]) / gamma;
+        x[i] += phi * w[i];
+      }
+      // phibar is the preconditioned residual norm; confirm with the true residual.
+      if (phibar <= tolerance * beta1) {
+        *relative_residual = true_residual();
+        if (*relative_residual <= tolerance) {
+          converged = true;
+          break;
+        }
+      }
+    }
+    if (!converged) *relative_residual = true_residual();
+    std::copy(x.begin(), x.end(), x_out);
+    return it;
+  }
 };
 
-CholmodSolver::CholmodSolver() : impl_(std::make_unique<Impl>()) {}
+CholmodSolver::CholmodSolver(CholmodOptions options)
+    : impl_(std::make_unique<Impl>()), options_(options) {
+  impl_->shift_hint = options_.initial_shift;
+}
 CholmodSolver::~CholmodSolver() = default;
 
 long CholmodSolver::factor_nonzeros() const {
@@ -91,6 +202,7 @@ bool CholmodSolver::factorize(const UpperMatrix& M) {
   s.wrap(M);
   ++factorizations_;
   last_fallback_ = false;
+  last_shift_ = 0.0;
   message_.clear();
   if (!s.L) {
     s.L = cholmod_analyze(s.A, &s.common);
@@ -99,17 +211,42 @@ bool CholmodSolver::factorize(const UpperMatrix& M) {
       return false;
     }
   }
-  const int ok = cholmod_factorize(s.A, s.L, &s.common);
-  if (ok && s.common.status == CHOLMOD_OK && s.L->minor == s.L->n) {
+  double* values = const_cast<double*>(M.values.data());
+  if (s.factor_llt(values)) {
     s.active = Impl::Active::llt;
     return true;
   }
-  // Not positive definite (or numerically singular): LDLᵀ without the positive-pivot requirement.
   last_fallback_ = true;
   ++fallbacks_;
-  if (!s.LDL) s.LDL = cholmod_analyze(s.A, &s.ldl_common);
-  if (s.LDL && cholmod_factorize(s.A, s.LDL, &s.ldl_common) && s.ldl_common.status == CHOLMOD_OK &&
-      s.LDL->minor == s.LDL->n) {
+
+  // Not positive definite: factor K + σ diag|K| for the smallest σ of a geometric sequence that
+  // makes it so, and keep K for MINRES.
+  s.indefinite = M;
+  s.shifted = M.values;
+  std::vector<double> diagonal(M.n);
+  double mean = 0.0;
+  for (int j = 0; j < M.n; ++j) {
+    diagonal[j] = std::abs(M.values[M.col_ptr[j + 1] - 1]);   // the diagonal ends each column
+    mean += diagonal[j] / M.n;
+  }
+  for (double& d : diagonal)
+    if (d == 0.0) d = mean > 0.0 ? mean : 1.0;
+  for (double sigma = s.shift_hint; sigma <= options_.max_shift; sigma *= 10.0) {
+    for (int j = 0; j < M.n; ++j) {
+      const int p = M.col_ptr[j + 1] - 1;
+      s.shifted[p] = M.values[p] + sigma * diagonal[j];
+    }
+    if (s.factor_llt(s.shifted.data())) {
+      s.active = Impl::Active::shifted;
+      last_shift_ = sigma;
+      s.shift_hint = std::max(sigma / 10.0, 1e-10);   // drift down again on later tangents
+      s.A->x = values;
+      return true;
+    }
+  }
+  s.A->x = values;
+  // Even a large shift did not give a positive definite matrix: LDLᵀ without pivoting.
+  if (s.factor_ldlt(values)) {
     s.active = Impl::Active::ldlt;
     return true;
   }
@@ -129,28 +266,45 @@ bool CholmodSolver::factorize(const UpperMatrix& M) {
     return true;
   }
   s.active = Impl::Active::none;
-  message_ = "tangent is singular: Cholesky, LDL^T and LU all failed";
+  message_ = "tangent is singular: Cholesky, shifted Cholesky, LDL^T and LU all failed";
   return false;
 }
 
 bool CholmodSolver::solve(const double* b, double* x) {
   Impl& s = *impl_;
-  if (s.active == Impl::Active::none) return false;
-  if (s.active == Impl::Active::lu) {
-    Eigen::Map<const Eigen::VectorXd> bb(b, s.n);
-    Eigen::Map<Eigen::VectorXd>(x, s.n) = s.lu.solve(bb);
-    return s.lu.info() == Eigen::Success;
+  switch (s.active) {
+    case Impl::Active::none: return false;
+    case Impl::Active::lu: {
+      Eigen::Map<const Eigen::VectorXd> bb(b, s.n);
+      Eigen::Map<Eigen::VectorXd>(x, s.n) = s.lu.solve(bb);
+      return s.lu.info() == Eigen::Success;
+    }
+    case Impl::Active::llt: return s.factor_solve(s.L, &s.common, b, x);
+    case Impl::Active::ldlt: return s.factor_solve(s.LDL, &s.ldl_common, b, x);
+    case Impl::Active::shifted: {
+      double residual = 1.0;
+      minres_iterations_ +=
+          s.minres(b, x, options_.minres_tolerance, options_.minres_max_iterations, &residual);
+      // Far from equilibrium a strongly indefinite tangent needs a large shift and MINRES would
+      // take hundreds of iterations; an approximate step whose linear residual is a fraction of
+      // ‖b‖ is an inexact Newton step (Dembo, Eisenstat & Steihaug 1982) and is taken as it is.
+      // Near equilibrium the shift is small and MINRES reaches the full tolerance, so the final
+      // iterations stay quadratic.
+          if (residual <= options_.inexact_tolerance) return true;
+      // MINRES stalled: factor K itself with LDLᵀ from now on.
+      const double* keep = static_cast<const double*>(s.A->x);
+      const bool ok = s.factor_ldlt(s.indefinite.values.data());
+      s.A->x = const_cast<double*>(keep);
+      if (!ok) {
+        message_ = "shifted MINRES did not converge and LDL^T failed";
+        s.active = Impl::Active::none;
+        return false;
+      }
+      s.active = Impl::Active::ldlt;
+      return s.factor_solve(s.LDL, &s.ldl_common, b, x);
+    }
   }
-  cholmod_common* c = s.active == Impl::Active::llt ? &s.common : &s.ldl_common;
-  cholmod_factor* F = s.active == Impl::Active::llt ? s.L : s.LDL;
-  cholmod_dense* B = cholmod_allocate_dense(s.n, 1, s.n, CHOLMOD_REAL, c);
-  std::memcpy(B->x, b, sizeof(double) * s.n);
-  cholmod_dense* X = cholmod_solve(CHOLMOD_A, F, B, c);
-  cholmod_free_dense(&B, c);
-  if (!X) return false;
-  std::memcpy(x, X->x, sizeof(double) * s.n);
-  cholmod_free_dense(&X, c);
-  return true;
+  return false;
 }
 
 }  // namespace prestretch::fe

@@ -1,9 +1,18 @@
 #pragma once
 // Sparse symmetric direct solver for the tangent: CHOLMOD supernodal Cholesky (LLᵀ) with a
 // fill-reducing ordering (AMD, METIS when it fills less), symbolic analysis once per pattern,
-// numeric factorization per Newton iteration. When CHOLMOD reports the matrix not positive
-// definite, it falls back to a simplicial LDLᵀ of CHOLMOD (indefinite, no pivoting), then to
-// Eigen's SparseLU, and counts the fallbacks.
+// numeric factorization per Newton iteration.
+//
+// A tangent that is not positive definite (soft muscle under large active stress: the geometric
+// and volumetric terms outweigh μ = 0.015 MPa) is still solved: the supernodal Cholesky factors
+// the diagonally shifted matrix K + σ diag|K|, for the smallest σ of a decade sequence that makes
+// it positive definite, and preconditioned MINRES (Paige & Saunders 1975) solves K x = b with
+// that factor as the preconditioner. Only eigenvalues of K below about σ stay far from 1 in the
+// preconditioned spectrum, so near equilibrium (small σ) MINRES converges in 10–30 iterations,
+// each a pair of triangular solves. Far from equilibrium it may stop early; a step whose linear
+// residual is below `inexact_tolerance` is taken as an inexact Newton step. Otherwise a
+// simplicial LDLᵀ of CHOLMOD and then Eigen's SparseLU are the last resorts (an order of magnitude
+// slower than the supernodal factorization at 50k tets: no dense kernels).
 #include <memory>
 #include <string>
 
@@ -11,9 +20,17 @@
 
 namespace prestretch::fe {
 
+struct CholmodOptions {
+  double minres_tolerance = 1e-10;   // relative residual of a shifted-preconditioned solve
+  int minres_max_iterations = 30;    // each one a pair of triangular solves
+  double inexact_tolerance = 0.1;    // accepted relative residual when MINRES stops early
+  double initial_shift = 1e-4;       // σ of the first shifted factorization, relative to |K_ii|
+  double max_shift = 10.0;
+};
+
 class CholmodSolver {
  public:
-  CholmodSolver();
+  explicit CholmodSolver(CholmodOptions options = {});
   ~CholmodSolver();
   CholmodSolver(const CholmodSolver&) = delete;
   CholmodSolver& operator=(const CholmodSolver&) = delete;
@@ -25,8 +42,10 @@ class CholmodSolver {
   bool solve(const double* b, double* x);
 
   int factorizations() const { return factorizations_; }
-  int fallbacks() const { return fallbacks_; }       // factorizations that were not LLᵀ
+  int fallbacks() const { return fallbacks_; }       // factorizations that were not a plain LLᵀ
   bool last_was_fallback() const { return last_fallback_; }
+  double last_shift() const { return last_shift_; }  // σ of the last factorization (0: none)
+  long minres_iterations() const { return minres_iterations_; }   // total over all solves
   const std::string& message() const { return message_; }
   long factor_nonzeros() const;                       // nnz(L) of the Cholesky factor
   std::string ordering() const;                       // ordering CHOLMOD chose
@@ -34,8 +53,11 @@ class CholmodSolver {
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;
+  CholmodOptions options_;
   int factorizations_ = 0, fallbacks_ = 0;
   bool last_fallback_ = false;
+  double last_shift_ = 0.0;
+  long minres_iterations_ = 0;
   std::string message_;
 };
 

@@ -35,6 +35,7 @@ struct NewtonContext {
   CholmodSolver* linear = nullptr;
   double assembly_seconds = 0.0, factorization_seconds = 0.0, solve_seconds = 0.0;
   int factorizations = 0, fallbacks = 0;
+  long minres_iterations = 0;           // Krylov iterations of shifted-preconditioned solves
   std::vector<double> residual_norms;   // ||R||_inf at the start of each Newton iteration
   std::string error;                    // last problem reported by a callback or by KINSOL
 };
@@ -110,8 +111,10 @@ int ls_setup(SUNLinearSolver S, SUNMatrix) {
 int ls_solve(SUNLinearSolver S, SUNMatrix, N_Vector x, N_Vector b, realtype) {
   auto* ctx = static_cast<NewtonContext*>(S->content);
   const auto t0 = Clock::now();
+  const long minres0 = ctx->linear->minres_iterations();
   const bool ok = ctx->linear->solve(N_VGetArrayPointer_Serial(b), N_VGetArrayPointer_Serial(x));
   ctx->solve_seconds += seconds_since(t0);
+  ctx->minres_iterations += ctx->linear->minres_iterations() - minres0;
   return ok ? SUNLS_SUCCESS : SUNLS_PACKAGE_FAIL_REC;
 }
 int ls_free(SUNLinearSolver S) {
@@ -280,6 +283,7 @@ nlohmann::json StepSummary::to_json() const {
   j["newton_iterations"] = newton_iterations;
   j["factorizations"] = factorizations;
   j["fallback_factorizations"] = fallback_factorizations;
+  j["minres_iterations"] = minres_iterations;
   j["wall_seconds"] = wall_seconds;
   j["assembly_seconds"] = assembly_seconds;
   j["factorization_seconds"] = factorization_seconds;
@@ -373,6 +377,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
     const double a0 = ctx.assembly_seconds, f0 = ctx.factorization_seconds,
                  s0 = ctx.solve_seconds;
     const int nf0 = ctx.factorizations, fb0 = ctx.fallbacks;
+    const long mr0 = ctx.minres_iterations;
 
     // Start values (a mode switch starts from the current θ and moment) and targets.
     LoadValues start = state.loads;
@@ -484,6 +489,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
     out.solve_seconds = ctx.solve_seconds - s0;
     out.factorizations = ctx.factorizations - nf0;
     out.fallback_factorizations = ctx.fallbacks - fb0;
+    out.minres_iterations = ctx.minres_iterations - mr0;
     summary.steps.push_back(out);
     if (!out.converged) {
       summary.converged = false;

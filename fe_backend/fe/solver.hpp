@@ -24,8 +24,6 @@ struct State {
   bool initialized = false;
 };
 
-enum class LinearSolverKind { cholmod, eigen_ldlt };
-
 struct SolverOptions {
   // Newton (KINSOL) stopping tests, per increment. Converged when
   // ||R||_inf <= max(residual_tolerance * R_ref, absolute_residual_tolerance), with R_ref the
@@ -51,7 +49,6 @@ struct SolverOptions {
   double growth_factor = 1.5;       // after an increment converging in <= fast_iterations
   int fast_iterations = 4;
   double cutback_factor = 0.5;      // after a failed increment
-  LinearSolverKind linear_solver = LinearSolverKind::cholmod;
   bool verbose = false;             // one line per increment on stderr
   // Called after every converged increment and after every converged step (for output).
   std::function<void(const State&, int step, int increment)> after_increment;
@@ -73,7 +70,8 @@ struct StepSummary {
   int failed_increments = 0;           // cut back
   int newton_iterations = 0;
   int factorizations = 0;
-  int fallback_factorizations = 0;     // tangent not positive definite
+  int fallback_factorizations = 0;     // tangent not positive definite (shifted Cholesky)
+  long minres_iterations = 0;          // MINRES iterations those indefinite tangents took
   double wall_seconds = 0.0;
   double assembly_seconds = 0.0, factorization_seconds = 0.0, solve_seconds = 0.0;
   double max_displacement = 0.0;       // mm, over all nodes at the end of the step

@@ -1,0 +1,107 @@
+// The tangent's linear solver: supernodal Cholesky for positive definite matrices, and for
+// indefinite ones the shifted Cholesky preconditioning MINRES, checked against a dense LU of the
+// same matrix (Eigen's PartialPivLU, an independent method).
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <random>
+
+#include "fe_backend/fe/cholmod_solver.hpp"
+
+using namespace prestretch::fe;
+
+namespace {
+
+// Upper triangle of the 3-D 7-point Laplacian on an m³ grid plus `shift`·I: positive definite
+// for shift > 0, indefinite with a few negative eigenvalues for shift slightly below −λ_min
+// (λ_min = 6 − 6 cos(π/(m+1)), m = 8: 0.3618).
+UpperMatrix grid_laplacian(int m, double shift) {
+  UpperMatrix A;
+  A.n = m * m * m;
+  A.col_ptr.assign(A.n + 1, 0);
+  auto id = [m](int i, int j, int k) { return (k * m + j) * m + i; };
+  for (int k = 0; k < m; ++k)
+    for (int j = 0; j < m; ++j)
+      for (int i = 0; i < m; ++i) {
+        const int c = id(i, j, k);
+        // Rows above the diagonal in this column, ascending: (k−1), (j−1), (i−1), then c.
+        if (k > 0) A.row_idx.push_back(id(i, j, k - 1)), A.values.push_back(-1.0);
+        if (j > 0) A.row_idx.push_back(id(i, j - 1, k)), A.values.push_back(-1.0);
+        if (i > 0) A.row_idx.push_back(id(i - 1, j, k)), A.values.push_back(-1.0);
+        A.row_idx.push_back(c);
+        A.values.push_back(6.0 + shift);
+        A.col_ptr[c + 1] = static_cast<int>(A.row_idx.size());
+      }
+  return A;
+}
+
+Eigen::VectorXd random_vector(int n, unsigned seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> g;
+  Eigen::VectorXd v(n);
+  for (int i = 0; i < n; ++i) v[i] = g(rng);
+  return v;
+}
+
+double relative_error(const UpperMatrix& A, const Eigen::VectorXd& x, const Eigen::VectorXd& b) {
+  const Eigen::VectorXd reference = A.dense().partialPivLu().solve(b);
+  return (x - reference).norm() / reference.norm();
+}
+
+}  // namespace
+
+TEST(FeLinearSolver, PositiveDefiniteUsesPlainCholesky) {
+  const UpperMatrix A = grid_laplacian(8, 0.01);
+  const Eigen::VectorXd b = random_vector(A.n, 1);
+  Eigen::VectorXd x(A.n);
+  CholmodSolver solver;
+  ASSERT_TRUE(solver.factorize(A));
+  ASSERT_TRUE(solver.solve(b.data(), x.data()));
+  EXPECT_FALSE(solver.last_was_fallback());
+  EXPECT_EQ(solver.last_shift(), 0.0);
+  EXPECT_GT(solver.factor_nonzeros(), A.nonzeros());
+  EXPECT_LT(relative_error(A, x, b), 1e-10);
+}
+
+TEST(FeLinearSolver, IndefiniteSolvedByShiftedCholeskyAndMinres) {
+  // m = 8: eigenvalues Σ_d (2 − 2 cos(π k_d / 9)), the smallest 0.3618 (k = 1,1,1), the next
+  // 0.7091 (three-fold). A shift of −0.5 leaves exactly one negative eigenvalue (−0.138); all
+  // others are ≥ 0.209.
+  const UpperMatrix A = grid_laplacian(8, -0.5);
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(A.dense());
+  ASSERT_NEAR(eig.eigenvalues()[0], -0.1382, 1e-4);
+  ASSERT_NEAR(eig.eigenvalues()[1], 0.2091, 1e-4);
+  const Eigen::VectorXd b = random_vector(A.n, 2);
+  Eigen::VectorXd x(A.n);
+  CholmodSolver solver;
+  ASSERT_TRUE(solver.factorize(A));
+  EXPECT_TRUE(solver.last_was_fallback());
+  EXPECT_GT(solver.last_shift(), 0.0);
+  ASSERT_TRUE(solver.solve(b.data(), x.data()));
+  EXPECT_GT(solver.minres_iterations(), 0);
+  EXPECT_LE(solver.minres_iterations(), 30);
+  EXPECT_LT(relative_error(A, x, b), 1e-8);
+  // The next positive definite matrix of the same pattern goes back to the plain factorization.
+  const UpperMatrix B = grid_laplacian(8, 0.5);
+  ASSERT_TRUE(solver.factorize(B));
+  EXPECT_FALSE(solver.last_was_fallback());
+  ASSERT_TRUE(solver.solve(b.data(), x.data()));
+  EXPECT_LT(relative_error(B, x, b), 1e-10);
+  EXPECT_EQ(solver.fallbacks(), 1);
+  EXPECT_EQ(solver.factorizations(), 2);
+}
+
+TEST(FeLinearSolver, ManyNegativeEigenvaluesStillSolvedExactly) {
+  // Shift −3: about a third of the spectrum is negative. MINRES with the shifted preconditioner
+  // cannot reach 1e-10 in its 30 iterations, so the solver must either return an inexact step
+  // within the accepted residual or fall back to LDLᵀ, which is exact.
+  const UpperMatrix A = grid_laplacian(6, -3.0);
+  const Eigen::VectorXd b = random_vector(A.n, 3);
+  Eigen::VectorXd x(A.n);
+  CholmodOptions options;
+  options.inexact_tolerance = 1e-12;   // demand an exact answer: forces the LDLᵀ fallback
+  CholmodSolver solver(options);
+  ASSERT_TRUE(solver.factorize(A));
+  ASSERT_TRUE(solver.solve(b.data(), x.data()));
+  EXPECT_LT(relative_error(A, x, b), 1e-8);
+}
