@@ -62,6 +62,7 @@ prestretch_test(test_arm_contact SOURCES test_arm_contact.cpp LIBS prestretch::f
 prestretch_test(test_arm_protocol SOURCES test_arm_protocol.cpp LIBS prestretch::arm LABELS slow)
 prestretch_test(test_arm_geometry SOURCES test_arm_geometry.cpp LIBS prestretch::arm)
 prestretch_test(test_arm_geometry_fine SOURCES test_arm_geometry_fine.cpp LIBS prestretch::arm LABELS slow)
+prestretch_cli_test(cli_arm cli_arm.sh)
 
 # --- study ---
 prestretch_cli_test(example_elbow example_elbow.sh)
