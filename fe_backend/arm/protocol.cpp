@@ -314,6 +314,7 @@ struct ArmSimulation::Impl {
   std::unique_ptr<fe::Assembler> assembler;   // for forces and VTU output
   std::unique_ptr<fe::VtuSeries> series;
   std::string series_dir;
+  std::map<std::string, double> activation;   // per muscle key, at the end of the last step
 };
 
 ArmSimulation::ArmSimulation(const ArmModel& model, const Prestretch& prestretch,
@@ -543,19 +544,47 @@ StepRecord ArmSimulation::angle_step(const std::string& name, double theta) {
 
 StepRecord ArmSimulation::load_step(const std::string& name, double moment, bool gravity,
                                     const std::map<std::string, double>& activation) {
-  fe::LoadStep step;
-  step.name = name;
-  step.gravity = gravity ? options_.gravity : Eigen::Vector3d::Zero();
   for (const auto& [key, alpha] : activation) {
     const auto it = std::find_if(model_.muscles.begin(), model_.muscles.end(),
                                  [&](const MusclePart& m) { return m.key == key; });
     if (it == model_.muscles.end()) throw std::invalid_argument("activation for unknown muscle '" + key + "'");
     if (!(alpha >= 0.0 && alpha <= 1.0))
       throw std::invalid_argument("activation of '" + key + "' must be in [0, 1]");
-    for (const auto& [region, load] : muscle_loads(*it, prestretch_.at(key), alpha)) step.fibre[region] = load;
   }
-  step.increments = options_.increments;
-  return equilibrium(step, moment);
+  // A change of activation is applied in pieces, each followed by the hinge's equilibrium search,
+  // so an activating muscle shortens as its force grows instead of being held isometrically where
+  // the law is unstable along the fibres (docs/arm.md).
+  const int pieces = activation.empty() ? 1 : std::max(1, options_.activation_pieces);
+  StepRecord total;
+  total.name = name;
+  total.converged = true;
+  for (int q = 1; q <= pieces; ++q) {
+    fe::LoadStep step;
+    step.name = name;
+    step.gravity = gravity ? options_.gravity : Eigen::Vector3d::Zero();
+    for (const auto& [key, alpha] : activation) {
+      const MusclePart& m = *std::find_if(model_.muscles.begin(), model_.muscles.end(),
+                                          [&](const MusclePart& mm) { return mm.key == key; });
+      const double start = impl_->activation.count(key) ? impl_->activation.at(key) : 0.0;
+      const double a = start + (alpha - start) * q / pieces;
+      for (const auto& [region, load] : muscle_loads(m, prestretch_.at(key), a)) step.fibre[region] = load;
+    }
+    step.increments = options_.increments;
+    const StepRecord part = equilibrium(step, moment);
+    const int solves = total.angle_solves;
+    accumulate(total, part);
+    total.angle_solves = solves + part.angle_solves;
+    total.wall_seconds += part.wall_seconds;
+    if (!part.converged) {
+      if (pieces > 1)
+        total.message = "activation piece " + std::to_string(q) + "/" + std::to_string(pieces) + ": " +
+                        part.message;
+      return total;
+    }
+  }
+  for (const auto& [key, alpha] : activation) impl_->activation[key] = alpha;
+  total.message.clear();
+  return total;
 }
 
 void ArmSimulation::write_vtu(const std::string& directory, double time) {

@@ -62,6 +62,8 @@ struct ProtocolOptions {
   // Linear-along-the-muscle predictor of each hinge move (off: it stretches the stiff tendons and
   // made the first iterate worse on the stand-in arm).
   bool predictor = false;
+  // Activation changes are applied in this many pieces, each with its own equilibrium search.
+  int activation_pieces = 8;
 };
 
 struct StepRecord {
