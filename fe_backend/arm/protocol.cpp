@@ -555,6 +555,9 @@ StepRecord ArmSimulation::load_step(const std::string& name, double moment, bool
   // so an activating muscle shortens as its force grows instead of being held isometrically where
   // the law is unstable along the fibres (docs/arm.md).
   const int pieces = activation.empty() ? 1 : std::max(1, options_.activation_pieces);
+  std::map<std::string, double> start;
+  for (const auto& [key, alpha] : activation)
+    start[key] = impl_->activation.count(key) ? impl_->activation.at(key) : 0.0;
   StepRecord total;
   total.name = name;
   total.converged = true;
@@ -565,8 +568,7 @@ StepRecord ArmSimulation::load_step(const std::string& name, double moment, bool
     for (const auto& [key, alpha] : activation) {
       const MusclePart& m = *std::find_if(model_.muscles.begin(), model_.muscles.end(),
                                           [&](const MusclePart& mm) { return mm.key == key; });
-      const double start = impl_->activation.count(key) ? impl_->activation.at(key) : 0.0;
-      const double a = start + (alpha - start) * q / pieces;
+      const double a = start[key] + (alpha - start[key]) * q / pieces;
       for (const auto& [region, load] : muscle_loads(m, prestretch_.at(key), a)) step.fibre[region] = load;
     }
     step.increments = options_.increments;
@@ -581,8 +583,9 @@ StepRecord ArmSimulation::load_step(const std::string& name, double moment, bool
                         part.message;
       return total;
     }
+    for (const auto& [key, alpha] : activation)   // the state now carries this piece
+      impl_->activation[key] = start[key] + (alpha - start[key]) * q / pieces;
   }
-  for (const auto& [key, alpha] : activation) impl_->activation[key] = alpha;
   total.message.clear();
   return total;
 }
