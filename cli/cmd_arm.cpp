@@ -24,7 +24,7 @@ namespace {
 
 struct ArmArgs {
   std::string mesh = "coarse", msh, out, vtu, prestretch, sequence = "table7";
-  double rtol = 0.0;
+  double rtol = 0.0, atol = 0.0;
   bool quiet = false;
 };
 
@@ -38,6 +38,7 @@ arm::ArmModel load_model(const ArmArgs& a) {
 arm::ProtocolOptions protocol_options(const ArmArgs& a) {
   arm::ProtocolOptions o;
   if (a.rtol > 0.0) o.solver.residual_tolerance = a.rtol;
+  if (a.atol > 0.0) o.solver.absolute_residual_tolerance = a.atol;
   return o;
 }
 
@@ -100,12 +101,16 @@ void register_arm(CLI::App& app) {
   run->add_option("--prestretch", args->prestretch, "an=..,bi=..,ba=..,br=..,tr=.. in [0.05, 0.45]")->required();
   run->add_option("--vtu", args->vtu, "directory for a VTU/PVD series (one file per load step)");
   run->add_option("--rtol", args->rtol, "Newton relative residual tolerance");
+  run->add_option("--atol", args->atol, "Newton absolute residual tolerance, N (default 0.02)")
+      ->check(CLI::Range(1e-9, 1e3));
   run->callback([args] { run_arm(*args); });
   auto* sc = arm->add_subcommand("scenarios", "activation scenarios after LS-1 ... LS-3 (paper Table 7)");
   common(sc);
   sc->add_option("--prestretch", args->prestretch, "an=..,bi=..,ba=..,br=..,tr=..")->required();
   sc->add_option("--sequence", args->sequence, "table7 or a CSV file (header: muscle keys)")->capture_default_str();
   sc->add_option("--rtol", args->rtol, "Newton relative residual tolerance");
+  sc->add_option("--atol", args->atol, "Newton absolute residual tolerance, N (default 0.02)")
+      ->check(CLI::Range(1e-9, 1e3));
   sc->callback([args] { run_scenarios(*args); });
 }
 

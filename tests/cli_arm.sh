@@ -27,13 +27,14 @@ expect_error() {   # expect_error PATTERN ARGS... : non-zero exit, PATTERN on st
     echo "accepted: $*"
     exit 1
   fi
-  grep -q "$pattern" "$work/err.txt" || { echo "expected '$pattern', got:"; cat "$work/err.txt"; exit 1; }
+  grep -q -- "$pattern" "$work/err.txt" || { echo "expected '$pattern', got:"; cat "$work/err.txt"; exit 1; }
   test ! -e "$work/result.json"
 }
 good=an=0.41137,bi=0.1574,ba=0.35413,br=0.19412
 expect_error "tr=0.6 is outside \[0.05, 0.45\]" arm run --prestretch "$good,tr=0.6" --out "$work/result.json"
 expect_error "unknown muscle 'xx'" arm run --prestretch "$good,xx=0.2" --out "$work/result.json"
 expect_error "unknown mesh level 'huge'" arm run --prestretch "$good,tr=0.3" --mesh huge --out "$work/result.json"
+expect_error "--atol: Value -1 not in range" arm run --prestretch "$good,tr=0.3" --atol -1 --out "$work/result.json"
 sed 's/"biceps.insertion"/"biceps.ins"/' "$work/model/arm.msh" > "$work/bad.msh"
 expect_error "bad.msh: missing physical group 'biceps.insertion'" \
   arm run --prestretch "$good,tr=0.3" --msh "$work/bad.msh" --out "$work/result.json"
