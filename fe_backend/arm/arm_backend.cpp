@@ -45,6 +45,13 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       o.mesh_file = value;
     } else if (key == "rtol") {
       o.protocol.solver.residual_tolerance = number(key, value);
+    } else if (key == "atol") {
+      o.protocol.solver.absolute_residual_tolerance = number(key, value);
+      if (!(o.protocol.solver.absolute_residual_tolerance > 0))
+        throw std::invalid_argument("arm backend: atol must be > 0 (N)");
+    } else if (key == "pieces") {
+      o.protocol.activation_pieces = static_cast<int>(number(key, value));
+      if (o.protocol.activation_pieces < 1) throw std::invalid_argument("arm backend: pieces must be >= 1");
     } else if (key == "increments") {
       o.protocol.increments = static_cast<int>(number(key, value));
       if (o.protocol.increments < 1) throw std::invalid_argument("arm backend: increments must be >= 1");
@@ -53,7 +60,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       if (!(o.protocol.contact_stiffness > 0)) throw std::invalid_argument("arm backend: contact_k must be > 0");
     } else {
       throw std::invalid_argument("arm backend: unknown option '" + item +
-                                  "' (coarse|medium|fine, mesh=FILE, rtol=, increments=, contact_k=, "
+                                  "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, pieces=, increments=, contact_k=, "
                                   "no-contact, no-bands)");
     }
     if (end >= s.size()) break;

@@ -1,0 +1,53 @@
+// Options of the `arm` backend spec: every key reaches the protocol options, and malformed specs
+// are rejected with a message naming the item.
+#include <gtest/gtest.h>
+
+#include <stdexcept>
+#include <string>
+
+#include "fe_backend/arm/arm_backend.hpp"
+
+using namespace prestretch::arm;
+
+namespace {
+
+std::string error_of(const std::string& spec) {
+  try {
+    parse_arm_backend_options(spec);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
+  const ArmBackendOptions o =
+      parse_arm_backend_options("medium,rtol=1e-7,atol=0.05,pieces=4,increments=6,contact_k=250,no-bands");
+  EXPECT_EQ(o.level, MeshLevel::medium);
+  EXPECT_DOUBLE_EQ(o.protocol.solver.residual_tolerance, 1e-7);
+  EXPECT_DOUBLE_EQ(o.protocol.solver.absolute_residual_tolerance, 0.05);
+  EXPECT_EQ(o.protocol.activation_pieces, 4);
+  EXPECT_EQ(o.protocol.increments, 6);
+  EXPECT_DOUBLE_EQ(o.protocol.contact_stiffness, 250.0);
+  EXPECT_FALSE(o.protocol.bands);
+  EXPECT_TRUE(o.protocol.contact);
+}
+
+TEST(ArmBackendOptions, DefaultsAreTheProtocolDefaults) {
+  const ArmBackendOptions o = parse_arm_backend_options("");
+  const ProtocolOptions defaults;
+  EXPECT_EQ(o.level, MeshLevel::coarse);
+  EXPECT_EQ(o.protocol.activation_pieces, defaults.activation_pieces);
+  EXPECT_DOUBLE_EQ(o.protocol.solver.absolute_residual_tolerance,
+                   defaults.solver.absolute_residual_tolerance);
+}
+
+TEST(ArmBackendOptions, BadItemsAreNamed) {
+  EXPECT_NE(error_of("coarse,atol=0").find("atol must be > 0"), std::string::npos);
+  EXPECT_NE(error_of("pieces=0").find("pieces must be >= 1"), std::string::npos);
+  EXPECT_NE(error_of("rtol=abc").find("option 'rtol' needs a number, got 'abc'"), std::string::npos);
+  EXPECT_NE(error_of("speed=3").find("unknown option 'speed=3'"), std::string::npos);
+  EXPECT_NE(error_of("huge").find("huge"), std::string::npos);
+}
