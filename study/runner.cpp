@@ -21,6 +21,7 @@
 #include "study/analysis.hpp"
 #include "study/distributed.hpp"
 #include <deque>
+#include <optional>
 
 namespace prestretch::study {
 namespace fs = std::filesystem;
@@ -139,8 +140,14 @@ NamedValues row_values(const Eigen::MatrixXd& design, Eigen::Index row, const st
   return v;
 }
 
-// The rows of doe.augment in physical units, checked against the bounds (naming file and row).
-std::pair<doe::Table, Eigen::MatrixXd> read_augment(const StudyDefinition& def) {
+// The rows of doe.augment: the table as read, and its variables in physical units.
+struct AugmentRows {
+  doe::Table table;
+  Eigen::MatrixXd x;
+};
+
+// Reads doe.augment and checks it against the bounds (naming file and row).
+AugmentRows read_augment(const StudyDefinition& def) {
   const auto& vars = def.variables;
   auto table = doe::read_csv(def.doe.augment);
   Eigen::MatrixXd x = table.select(doe::names(vars));
@@ -155,8 +162,9 @@ std::pair<doe::Table, Eigen::MatrixXd> read_augment(const StudyDefinition& def) 
   return {std::move(table), std::move(x)};
 }
 
-// Puts the design into an empty database (the DOE, and an augmented design's rows).
-void insert_design(Store& store, const StudyDefinition& def) {
+// Puts the design into an empty database (the DOE, and an augmented design's rows, read once by
+// the caller before the output dir was touched).
+void insert_design(Store& store, const StudyDefinition& def, const std::optional<AugmentRows>& augment) {
   const auto points = store.points();
   const bool have_doe = std::any_of(points.begin(), points.end(), [](const auto& p) { return p.stage == "doe"; });
   const bool have_import = std::any_of(points.begin(), points.end(), [](const auto& p) { return p.stage == "import"; });
@@ -170,8 +178,8 @@ void insert_design(Store& store, const StudyDefinition& def) {
   // then the same on any machine load (doe::Options::time_limit_seconds).
   opt.time_limit_seconds = 600;
   Eigen::MatrixXd existing_unit(0, d);
-  if (!def.doe.augment.empty()) {
-    const auto [table, x] = read_augment(def);
+  if (augment) {
+    const auto& [table, x] = *augment;
     existing_unit = doe::to_unit(x, vars);
     if (!have_import) {
       const bool has_all = std::all_of(def.responses.begin(), def.responses.end(),
@@ -399,7 +407,8 @@ RunSummary run_study(const StudyDefinition& definition, const RunOptions& run_op
   if (cluster->distributed()) options.cluster = cluster.get();
   const PreparedStudy study = prepare(definition);
   const auto& def = study.definition;
-  if (!def.doe.augment.empty()) read_augment(def);  // a bad design file fails before the output dir is touched
+  std::optional<AugmentRows> augment;   // a bad design file fails before the output dir is touched
+  if (!def.doe.augment.empty()) augment = read_augment(def);
   std::error_code ec;
   fs::create_directories(def.output, ec);
   if (ec || !fs::is_directory(def.output))
@@ -412,7 +421,7 @@ RunSummary run_study(const StudyDefinition& definition, const RunOptions& run_op
   RunSummary summary;
   summary.fingerprint = def.fingerprint();
   summary.interrupted = store.reset_running();
-  insert_design(store, def);
+  insert_design(store, def, augment);
   int jobs = options.jobs > 0 ? options.jobs : def.run.jobs;
   if (jobs <= 0) jobs = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   if (cluster->distributed()) jobs = cluster->size() - 1;

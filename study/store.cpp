@@ -53,6 +53,11 @@ class Statement {
     while (step()) {
     }
   }
+  // Ready for the next row with new bindings (the statement stays prepared).
+  void reset() {
+    sqlite3_reset(stmt_);
+    sqlite3_clear_bindings(stmt_);
+  }
   std::string text(int c) const {
     const auto* p = sqlite3_column_text(stmt_, c);
     return p ? reinterpret_cast<const char*>(p) : "";
@@ -175,6 +180,17 @@ void Store::exec(const std::string& sql) const {
   }
 }
 
+void Store::transaction(const std::function<void()>& body) const {
+  exec("BEGIN IMMEDIATE");
+  try {
+    body();
+    exec("COMMIT");
+  } catch (...) {
+    sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+    throw;
+  }
+}
+
 Store Store::open(const fs::path& dir, const std::string& fingerprint, const nlohmann::json& definition,
                   const StoreOptions& options) {
   std::error_code ec;
@@ -188,8 +204,7 @@ Store Store::open(const fs::path& dir, const std::string& fingerprint, const nlo
   // durable against a crash of the process (only an OS crash can lose the last transaction).
   store.exec("PRAGMA journal_mode=WAL");
   store.exec("PRAGMA synchronous=NORMAL");
-  store.exec("BEGIN IMMEDIATE");
-  try {
+  store.transaction([&] {
     store.exec(
         "CREATE TABLE IF NOT EXISTS study (key TEXT PRIMARY KEY, value TEXT NOT NULL);"
         "CREATE TABLE IF NOT EXISTS points (id INTEGER PRIMARY KEY, stage TEXT NOT NULL, iteration INTEGER NOT NULL,"
@@ -211,11 +226,7 @@ Store Store::open(const fs::path& dir, const std::string& fingerprint, const nlo
       Statement created(store.db_, "INSERT INTO study (key, value) VALUES ('created', ?)", path);
       created.bind(1, utc_now()).run();
     }
-    store.exec("COMMIT");
-  } catch (...) {
-    sqlite3_exec(store.db_, "ROLLBACK", nullptr, nullptr, nullptr);
-    throw;
-  }
+  });
   return store;
 }
 
@@ -263,22 +274,18 @@ std::vector<std::int64_t> Store::add_points(const std::string& stage, const std:
                                             int first_iteration) {
   std::lock_guard lock(mutex_);
   std::vector<std::int64_t> ids;
-  exec("BEGIN IMMEDIATE");
-  try {
+  transaction([&] {
     const std::string now = utc_now();
+    Statement s(db_,
+                "INSERT INTO points (stage, iteration, point_values, status, attempts, created) "
+                "VALUES (?, ?, ?, 'pending', 0, ?)",
+                path_);
     for (std::size_t i = 0; i < values.size(); ++i) {
-      Statement s(db_,
-                  "INSERT INTO points (stage, iteration, point_values, status, attempts, created) "
-                  "VALUES (?, ?, ?, 'pending', 0, ?)",
-                  path_);
       s.bind(1, stage).bind(2, first_iteration + static_cast<int>(i)).bind(3, to_json(values[i]).dump()).bind(4, now).run();
+      s.reset();
       ids.push_back(sqlite3_last_insert_rowid(db_));
     }
-    exec("COMMIT");
-  } catch (...) {
-    sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
-    throw;
-  }
+  });
   return ids;
 }
 
@@ -287,23 +294,19 @@ std::vector<std::int64_t> Store::add_done(const std::string& stage, const std::v
   if (values.size() != responses.size()) throw std::invalid_argument("Store::add_done: sizes differ");
   std::lock_guard lock(mutex_);
   std::vector<std::int64_t> ids;
-  exec("BEGIN IMMEDIATE");
-  try {
+  transaction([&] {
     const std::string now = utc_now();
+    Statement s(db_,
+                "INSERT INTO points (stage, iteration, point_values, status, attempts, responses, diagnostics, "
+                "message, wall_seconds, host, created, finished) VALUES (?, ?, ?, 'done', 0, ?, 'null', '', 0, '', ?, ?)",
+                path_);
     for (std::size_t i = 0; i < values.size(); ++i) {
-      Statement s(db_,
-                  "INSERT INTO points (stage, iteration, point_values, status, attempts, responses, diagnostics, "
-                  "message, wall_seconds, host, created, finished) VALUES (?, ?, ?, 'done', 0, ?, 'null', '', 0, '', ?, ?)",
-                  path_);
       s.bind(1, stage).bind(2, static_cast<int>(i)).bind(3, to_json(values[i]).dump()).bind(4, to_json(responses[i]).dump())
           .bind(5, now).bind(6, now).run();
+      s.reset();
       ids.push_back(sqlite3_last_insert_rowid(db_));
     }
-    exec("COMMIT");
-  } catch (...) {
-    sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
-    throw;
-  }
+  });
   return ids;
 }
 

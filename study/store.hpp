@@ -5,6 +5,7 @@
 // database with another study's definition is an error, never a silent mix of results.
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -90,6 +91,8 @@ class Store {
  private:
   Store(sqlite3* db, std::filesystem::path path);
   void exec(const std::string& sql) const;
+  // Runs body between BEGIN IMMEDIATE and COMMIT; rolls back and rethrows when it throws.
+  void transaction(const std::function<void()>& body) const;
   sqlite3* db_ = nullptr;
   std::filesystem::path path_;
   mutable std::mutex mutex_;

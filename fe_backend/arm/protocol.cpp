@@ -544,32 +544,36 @@ StepRecord ArmSimulation::angle_step(const std::string& name, double theta) {
 
 StepRecord ArmSimulation::load_step(const std::string& name, double moment, bool gravity,
                                     const std::map<std::string, double>& activation) {
+  struct Ramp {
+    const MusclePart* muscle;
+    double from, to;   // activation at the start and at the end of the step
+  };
+  std::vector<Ramp> ramps;
   for (const auto& [key, alpha] : activation) {
     const auto it = std::find_if(model_.muscles.begin(), model_.muscles.end(),
                                  [&](const MusclePart& m) { return m.key == key; });
     if (it == model_.muscles.end()) throw std::invalid_argument("activation for unknown muscle '" + key + "'");
     if (!(alpha >= 0.0 && alpha <= 1.0))
       throw std::invalid_argument("activation of '" + key + "' must be in [0, 1]");
+    const auto now = impl_->activation.find(key);
+    ramps.push_back({&*it, now == impl_->activation.end() ? 0.0 : now->second, alpha});
   }
   // A change of activation is applied in pieces, each followed by the hinge's equilibrium search,
   // so an activating muscle shortens as its force grows instead of being held isometrically where
   // the law is unstable along the fibres (docs/arm.md).
-  const int pieces = activation.empty() ? 1 : std::max(1, options_.activation_pieces);
-  std::map<std::string, double> start;
-  for (const auto& [key, alpha] : activation)
-    start[key] = impl_->activation.count(key) ? impl_->activation.at(key) : 0.0;
+  const int pieces = ramps.empty() ? 1 : std::max(1, options_.activation_pieces);
   StepRecord total;
   total.name = name;
   total.converged = true;
   for (int q = 1; q <= pieces; ++q) {
+    const double share = static_cast<double>(q) / pieces;
     fe::LoadStep step;
     step.name = name;
     step.gravity = gravity ? options_.gravity : Eigen::Vector3d::Zero();
-    for (const auto& [key, alpha] : activation) {
-      const MusclePart& m = *std::find_if(model_.muscles.begin(), model_.muscles.end(),
-                                          [&](const MusclePart& mm) { return mm.key == key; });
-      const double a = start[key] + (alpha - start[key]) * q / pieces;
-      for (const auto& [region, load] : muscle_loads(m, prestretch_.at(key), a)) step.fibre[region] = load;
+    for (const Ramp& r : ramps) {
+      const double a = r.from + (r.to - r.from) * share;
+      for (const auto& [region, load] : muscle_loads(*r.muscle, prestretch_.at(r.muscle->key), a))
+        step.fibre[region] = load;
     }
     step.increments = options_.increments;
     const StepRecord part = equilibrium(step, moment);
@@ -583,8 +587,8 @@ StepRecord ArmSimulation::load_step(const std::string& name, double moment, bool
                         part.message;
       return total;
     }
-    for (const auto& [key, alpha] : activation)   // the state now carries this piece
-      impl_->activation[key] = start[key] + (alpha - start[key]) * q / pieces;
+    for (const Ramp& r : ramps)   // the state now carries this piece
+      impl_->activation[r.muscle->key] = r.from + (r.to - r.from) * share;
   }
   total.message.clear();
   return total;

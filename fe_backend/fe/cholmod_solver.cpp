@@ -27,8 +27,9 @@ struct CholmodSolver::Impl {
   cholmod_factor* LDL = nullptr;     // simplicial LDLᵀ fallback
   cholmod_sparse* A = nullptr;       // points to header once a pattern is set
   cholmod_sparse header{};
-  std::vector<int> col_ptr, row_idx; // owned copies (CHOLMOD wants non-const pointers)
-  UpperMatrix indefinite;            // K itself while a shifted factor stands in for it
+  // An owned copy of the pattern (CHOLMOD wants non-const pointers; the header points into it)
+  // and, while a shifted factor stands in for K, the values of K for MINRES.
+  UpperMatrix K;
   std::vector<double> shifted;       // K + σ diag|K|
   enum class Active { none, llt, shifted, ldlt, lu } active = Active::none;
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
@@ -55,7 +56,7 @@ struct CholmodSolver::Impl {
 
   // A CHOLMOD header over our own arrays (no copy of the values).
   void wrap(const UpperMatrix& M) {
-    if (A && n == M.n && col_ptr == M.col_ptr) {
+    if (A && n == M.n && K.col_ptr == M.col_ptr) {
       A->x = const_cast<double*>(M.values.data());
       return;
     }
@@ -63,13 +64,14 @@ struct CholmodSolver::Impl {
     if (L) cholmod_free_factor(&L, &common);
     if (LDL) cholmod_free_factor(&LDL, &ldl_common);
     n = M.n;
-    col_ptr = M.col_ptr;
-    row_idx = M.row_idx;
+    K.n = M.n;
+    K.col_ptr = M.col_ptr;
+    K.row_idx = M.row_idx;
     header = cholmod_sparse{};
     header.nrow = header.ncol = static_cast<size_t>(n);
-    header.nzmax = row_idx.size();
-    header.p = col_ptr.data();
-    header.i = row_idx.data();
+    header.nzmax = K.row_idx.size();
+    header.p = K.col_ptr.data();
+    header.i = K.row_idx.data();
     header.x = const_cast<double*>(M.values.data());
     header.stype = 1;   // upper triangle stored
     header.itype = CHOLMOD_INT;
@@ -124,7 +126,7 @@ struct CholmodSolver::Impl {
     double beta = beta1, oldb = 0.0, dbar = 0.0, epsln = 0.0, phibar = beta1, cs = -1.0, sn = 0.0;
     int it = 0;
     auto true_residual = [&] {
-      indefinite.multiply(x.data(), Av.data());
+      K.multiply(x.data(), Av.data());
       double s = 0.0;
       for (int i = 0; i < n; ++i) s += (b[i] - Av[i]) * (b[i] - Av[i]);
       return std::sqrt(s) / bnorm;
@@ -133,7 +135,7 @@ struct CholmodSolver::Impl {
     while (it < max_iterations && beta > 0.0) {
       ++it;
       for (int i = 0; i < n; ++i) v[i] = y[i] / beta;
-      indefinite.multiply(v.data(), y.data());
+      K.multiply(v.data(), y.data());
       if (it >= 2)
         for (int i = 0; i < n; ++i) y[i] -= (beta / oldb) * r1[i];
       const double alfa = dot(v, y);
@@ -221,7 +223,7 @@ bool CholmodSolver::factorize(const UpperMatrix& M) {
 
   // Not positive definite: factor K + σ diag|K| for the smallest σ of a geometric sequence that
   // makes it so, and keep K for MINRES.
-  s.indefinite = M;
+  s.K.values = M.values;
   s.shifted = M.values;
   std::vector<double> diagonal(M.n);
   double mean = 0.0;
@@ -293,7 +295,7 @@ bool CholmodSolver::solve(const double* b, double* x) {
           if (residual <= options_.inexact_tolerance) return true;
       // MINRES stalled: factor K itself with LDLᵀ from now on.
       const double* keep = static_cast<const double*>(s.A->x);
-      const bool ok = s.factor_ldlt(s.indefinite.values.data());
+      const bool ok = s.factor_ldlt(s.K.values.data());
       s.A->x = const_cast<double*>(keep);
       if (!ok) {
         message_ = "shifted MINRES did not converge and LDL^T failed";
