@@ -108,10 +108,12 @@ int main(int argc, char** argv) {
                 peak_rss_kb() / 1024.0, s.converged ? "" : "  NOT CONVERGED");
     if (!s.converged) std::printf("  %s\n", s.message.c_str());
     std::printf("  activation step: %d increments, %d Newton iterations, max |u| %.3f mm, %d of %d "
-                "factorizations were indefinite (shifted Cholesky, %ld MINRES iterations); process CPU "
-                "time %.2f s (wall %.2f s)\n",
+                "factorizations were indefinite (shifted Cholesky, %ld MINRES iterations), %d "
+                "increments needed pseudo-transient continuation; nnz(L) %.1f M; process CPU time "
+                "%.2f s (wall %.2f s)\n",
                 a.increments, a.newton_iterations, a.max_displacement, a.fallback_factorizations,
-                a.factorizations, a.minres_iterations, cpu, total);
+                a.factorizations, a.minres_iterations, a.pseudo_transient_increments,
+                s.factor_nonzeros / 1e6, cpu, total);
     std::fflush(stdout);
   }
   return 0;

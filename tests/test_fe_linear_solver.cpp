@@ -1,6 +1,7 @@
-// The tangent's linear solver: supernodal Cholesky for positive definite matrices, and for
-// indefinite ones the shifted Cholesky preconditioning MINRES, checked against a dense LU of the
-// same matrix (Eigen's PartialPivLU, an independent method).
+// The tangent's linear solver: supernodal Cholesky for positive definite matrices, for
+// indefinite ones the shifted Cholesky preconditioning MINRES, and the shifted matrix of a
+// pseudo-transient step, each checked against a dense LU of the same matrix (Eigen's
+// PartialPivLU, an independent method).
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
@@ -104,4 +105,30 @@ TEST(FeLinearSolver, ManyNegativeEigenvaluesStillSolvedExactly) {
   ASSERT_TRUE(solver.factorize(A));
   ASSERT_TRUE(solver.solve(b.data(), x.data()));
   EXPECT_LT(relative_error(A, x, b), 1e-8);
+}
+
+TEST(FeLinearSolver, PseudoTransientSolvesTheShiftedMatrix) {
+  // The pseudo-transient step solves (A + σ diag|A|) x = b with σ ≥ σ_min; the diagonal of the
+  // grid Laplacian with shift s is 6 + s, so the reference is the dense LU of A + σ (6 + s) I.
+  const Eigen::VectorXd b = random_vector(512, 4);
+  Eigen::VectorXd x(512);
+  CholmodSolver solver;
+  // Positive definite: the requested σ is used as it is.
+  const UpperMatrix spd = grid_laplacian(8, 0.5);
+  ASSERT_TRUE(solver.factorize_shifted(spd, 0.01));
+  EXPECT_DOUBLE_EQ(solver.last_shift(), 0.01);
+  EXPECT_FALSE(solver.last_was_fallback());
+  ASSERT_TRUE(solver.solve(b.data(), x.data()));
+  Eigen::MatrixXd shifted = spd.dense() + 0.01 * 6.5 * Eigen::MatrixXd::Identity(512, 512);
+  EXPECT_LT((x - shifted.partialPivLu().solve(b)).norm() / x.norm(), 1e-10);
+  // Indefinite (one eigenvalue −0.138, diagonal 5.5): σ = 1e-3 (+0.0055) and 1e-2 (+0.055)
+  // leave it negative; 1e-1 (+0.55) is the first positive definite shift of the sequence.
+  const UpperMatrix indefinite = grid_laplacian(8, -0.5);
+  ASSERT_TRUE(solver.factorize_shifted(indefinite, 1e-3));
+  EXPECT_NEAR(solver.last_shift(), 0.1, 1e-12);
+  EXPECT_TRUE(solver.last_was_fallback());
+  ASSERT_TRUE(solver.solve(b.data(), x.data()));
+  shifted = indefinite.dense() + 0.1 * 5.5 * Eigen::MatrixXd::Identity(512, 512);
+  EXPECT_LT((x - shifted.partialPivLu().solve(b)).norm() / x.norm(), 1e-10);
+  EXPECT_EQ(solver.minres_iterations(), 0);   // the shifted matrix is the system: no Krylov
 }

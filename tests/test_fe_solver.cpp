@@ -1,7 +1,8 @@
 // FE core assembly and solver: tangent against finite differences of the residual (averaged
 // nodal volume term and rigid hinge included), patch test, rigid rotation, hinge lever against a
-// hand calculation and against global moment balance, quadratic convergence of Newton, and a
-// clean failure report for an impossible load.
+// hand calculation and against global moment balance, quadratic convergence of Newton, the
+// pseudo-transient continuation against Newton's equilibrium, and a clean failure report for an
+// impossible load.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -341,6 +342,52 @@ TEST(FeSolver, NewtonConvergesQuadratically) {
   EXPECT_EQ(s.steps[0].failed_increments, 0);
   EXPECT_LE(rec.newton_iterations, 8);
   EXPECT_LT(r_k.back(), 1e-10 * r0);
+}
+
+TEST(FeSolver, PseudoTransientReachesTheLoadSteppedEquilibrium) {
+  // A pre-stretched, activated bar with oblique fibres, bent by an end traction. The reference is
+  // load-controlled Newton in 10 increments. In one increment Newton fails (25 iterations, with
+  // and without line search); the pseudo-transient continuation must then solve that increment,
+  // reach the same equilibrium, and end with Newton-like steps.
+  Problem p = hinged_bar_problem();
+  p.hinge.reset();
+  Traction t;
+  t.face_set = "xmax";
+  t.traction = Eigen::Vector3d(0.0, 0.001, 0.0);
+  p.tractions = {t};
+  LoadStep step;
+  step.traction_scale = 1.0;
+  step.fibre["solid"] = FibreLoad{0.1, 0.3};
+  step.increments = 10;
+  p.steps = {step};
+  SolverOptions options;
+  options.residual_tolerance = 1e-11;
+  options.growth_factor = 1.0;
+  SolverOptions newton_only = options;
+  newton_only.pseudo_transient = false;
+  State reference;
+  const SolveSummary a = solve(p, newton_only, &reference);
+  ASSERT_TRUE(a.converged) << a.report();
+  EXPECT_EQ(a.steps[0].failed_increments, 0);
+
+  p.steps[0].increments = 1;
+  const SolveSummary newton_one = solve(p, newton_only);
+  EXPECT_GE(newton_one.steps[0].failed_increments, 1);   // Newton alone must cut back
+
+  State state;
+  const SolveSummary b = solve(p, options, &state);
+  ASSERT_TRUE(b.converged) << b.report();
+  EXPECT_EQ(b.steps[0].increments, 1);
+  EXPECT_EQ(b.steps[0].failed_increments, 0);
+  EXPECT_EQ(b.steps[0].pseudo_transient_increments, 1);
+  const double u_max = reference.displacement.cwiseAbs().maxCoeff();
+  ASSERT_GT(u_max, 0.1);   // a real deformation (mm)
+  EXPECT_LT((state.displacement - reference.displacement).cwiseAbs().maxCoeff(), 1e-6 * u_max);
+  // δ ∝ ‖R‖ vanishes, so the last step is a Newton step: a constant pseudo time step would only
+  // reduce the residual by a fixed factor.
+  const std::vector<double>& r = b.steps[0].history.back().residual_norms;
+  ASSERT_GE(r.size(), 3u);
+  EXPECT_LT(r.back(), 1e-3 * r[r.size() - 2]);
 }
 
 TEST(FeSolver, AbsurdLoadEndsWithFailureReport) {

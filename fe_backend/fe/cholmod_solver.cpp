@@ -224,27 +224,11 @@ bool CholmodSolver::factorize(const UpperMatrix& M) {
   // Not positive definite: factor K + σ diag|K| for the smallest σ of a geometric sequence that
   // makes it so, and keep K for MINRES.
   s.K.values = M.values;
-  s.shifted = M.values;
-  std::vector<double> diagonal(M.n);
-  double mean = 0.0;
-  for (int j = 0; j < M.n; ++j) {
-    diagonal[j] = std::abs(M.values[M.col_ptr[j + 1] - 1]);   // the diagonal ends each column
-    mean += diagonal[j] / M.n;
-  }
-  for (double& d : diagonal)
-    if (d == 0.0) d = mean > 0.0 ? mean : 1.0;
-  for (double sigma = s.shift_hint; sigma <= options_.max_shift; sigma *= 10.0) {
-    for (int j = 0; j < M.n; ++j) {
-      const int p = M.col_ptr[j + 1] - 1;
-      s.shifted[p] = M.values[p] + sigma * diagonal[j];
-    }
-    if (s.factor_llt(s.shifted.data())) {
-      s.active = Impl::Active::shifted;
-      last_shift_ = sigma;
-      s.shift_hint = std::max(sigma / 10.0, 1e-10);   // drift down again on later tangents
-      s.A->x = values;
-      return true;
-    }
+  if (factor_smallest_shift(M, s.shift_hint)) {
+    s.active = Impl::Active::shifted;
+    s.shift_hint = std::max(last_shift_ / 10.0, 1e-10);   // drift down again on later tangents
+    s.A->x = values;
+    return true;
   }
   s.A->x = values;
   // Even a large shift did not give a positive definite matrix: LDLᵀ without pivoting.
@@ -270,6 +254,61 @@ bool CholmodSolver::factorize(const UpperMatrix& M) {
   s.active = Impl::Active::none;
   message_ = "tangent is singular: Cholesky, shifted Cholesky, LDL^T and LU all failed";
   return false;
+}
+
+bool CholmodSolver::factor_smallest_shift(const UpperMatrix& M, double sigma0) {
+  Impl& s = *impl_;
+  s.shifted = M.values;
+  std::vector<double> diagonal(M.n);
+  double mean = 0.0;
+  for (int j = 0; j < M.n; ++j) {
+    diagonal[j] = std::abs(M.values[M.col_ptr[j + 1] - 1]);   // the diagonal ends each column
+    mean += diagonal[j] / M.n;
+  }
+  for (double& d : diagonal)
+    if (d == 0.0) d = mean > 0.0 ? mean : 1.0;
+  for (double sigma = sigma0; sigma <= options_.max_shift; sigma *= 10.0) {
+    for (int j = 0; j < M.n; ++j) {
+      const int p = M.col_ptr[j + 1] - 1;
+      s.shifted[p] = M.values[p] + sigma * diagonal[j];
+    }
+    if (s.factor_llt(s.shifted.data())) {
+      last_shift_ = sigma;
+      return true;
+    }
+  }
+  return false;
+}
+
+bool CholmodSolver::factorize_shifted(const UpperMatrix& M, double min_shift) {
+  Impl& s = *impl_;
+  s.wrap(M);
+  ++factorizations_;
+  last_fallback_ = false;
+  last_shift_ = 0.0;
+  message_.clear();
+  if (!s.L) {
+    s.L = cholmod_analyze(s.A, &s.common);
+    if (!s.L) {
+      message_ = "CHOLMOD analysis failed (status " + std::to_string(s.common.status) + ")";
+      return false;
+    }
+  }
+  double* values = const_cast<double*>(M.values.data());
+  const bool ok = factor_smallest_shift(M, std::max(min_shift, 1e-12));
+  s.A->x = values;
+  if (!ok) {
+    s.active = Impl::Active::none;
+    message_ = "no shift up to " + std::to_string(options_.max_shift) +
+               " makes the pseudo-transient matrix positive definite";
+    return false;
+  }
+  if (last_shift_ > min_shift * (1.0 + 1e-12)) {
+    last_fallback_ = true;
+    ++fallbacks_;
+  }
+  s.active = Impl::Active::llt;   // the factor is the step's own matrix
+  return true;
 }
 
 bool CholmodSolver::solve(const double* b, double* x) {

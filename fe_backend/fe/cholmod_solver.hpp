@@ -38,7 +38,12 @@ class CholmodSolver {
   // Factorizes A (upper triangle). The first call analyses the pattern; later calls with the same
   // pattern reuse the analysis. Returns false (with message()) when every method failed.
   bool factorize(const UpperMatrix& A);
-  // x = A⁻¹ b with the last factorization.
+  // Factorizes A + σ diag|A| for the smallest σ of the decade sequence σ_min, 10 σ_min, ... that
+  // makes it positive definite, and solves with that matrix itself (no MINRES): the linear
+  // system of a pseudo-transient step (see solver.hpp). last_shift() gives the σ used; a σ above
+  // σ_min counts as a fallback. Returns false when no σ up to max_shift is positive definite.
+  bool factorize_shifted(const UpperMatrix& A, double min_shift);
+  // x = A⁻¹ b with the last factorization (the shifted matrix after factorize_shifted).
   bool solve(const double* b, double* x);
 
   int factorizations() const { return factorizations_; }
@@ -59,6 +64,9 @@ class CholmodSolver {
   double last_shift_ = 0.0;
   long minres_iterations_ = 0;
   std::string message_;
+
+  // Factors A + σ diag|A| for the smallest σ = σ_0 10^k ≤ max_shift that is positive definite.
+  bool factor_smallest_shift(const UpperMatrix& M, double sigma0);
 };
 
 }  // namespace prestretch::fe

@@ -335,7 +335,8 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     const toml::table& t = r.table(*sn, "[solver]");
     r.check_keys(t, {"residual_tolerance", "absolute_residual_tolerance", "max_newton_iterations",
                      "min_increment", "max_increment", "growth_factor", "cutback_factor",
-                     "line_search", "extrapolate", "verbose"},
+                     "line_search", "extrapolate", "verbose", "stagnation_iterations",
+                     "pseudo_transient", "pseudo_transient_shift", "pseudo_transient_iterations"},
                  "[solver]");
     SolverOptions& o = out.options;
     if (t.get("residual_tolerance")) o.residual_tolerance = r.positive(t, "residual_tolerance", "[solver]");
@@ -351,6 +352,16 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     o.line_search = r.boolean(t, "line_search", o.line_search, "[solver]");
     o.extrapolate = r.boolean(t, "extrapolate", o.extrapolate, "[solver]");
     o.verbose = r.boolean(t, "verbose", o.verbose, "[solver]");
+    o.stagnation_iterations = r.integer(t, "stagnation_iterations", o.stagnation_iterations, "[solver]");
+    if (o.stagnation_iterations < 0)
+      r.fail(t.get("stagnation_iterations"), "[solver].stagnation_iterations must be >= 0 (0: off)");
+    o.pseudo_transient = r.boolean(t, "pseudo_transient", o.pseudo_transient, "[solver]");
+    if (t.get("pseudo_transient_shift"))
+      o.pseudo_transient_shift = r.positive(t, "pseudo_transient_shift", "[solver]");
+    o.pseudo_transient_iterations =
+        r.integer(t, "pseudo_transient_iterations", o.pseudo_transient_iterations, "[solver]");
+    if (o.pseudo_transient_iterations < 1)
+      r.fail(t.get("pseudo_transient_iterations"), "[solver].pseudo_transient_iterations must be >= 1");
   }
   try {
     validate(p);

@@ -38,7 +38,18 @@ struct NewtonContext {
   long minres_iterations = 0;           // Krylov iterations of shifted-preconditioned solves
   std::vector<double> residual_norms;   // ||R||_inf at the start of each Newton iteration
   std::string error;                    // last problem reported by a callback or by KINSOL
+  int stagnation_iterations = 0;        // 0: no stagnation test
+  double pseudo_shift = 0.0;            // δ0 of a pseudo-transient solve; 0: Newton
 };
+
+// True when the last `window` residual norms brought no new minimum below 0.9 × the best before.
+bool stagnated(const std::vector<double>& norms, int window) {
+  if (window <= 0 || static_cast<int>(norms.size()) <= window) return false;
+  const auto split = norms.end() - window;
+  const double best_before = *std::min_element(norms.begin(), split);
+  const double best_since = *std::min_element(split, norms.end());
+  return best_since > 0.9 * best_before;
+}
 
 double inf_norm(const double* v, long n) {
   double m = 0.0;
@@ -71,6 +82,10 @@ int jacobian_function(N_Vector u, N_Vector fu, SUNMatrix, void* user_data, N_Vec
   auto* ctx = static_cast<NewtonContext*>(user_data);
   const long n = N_VGetLength_Serial(u);
   ctx->residual_norms.push_back(inf_norm(N_VGetArrayPointer_Serial(fu), n));
+  if (stagnated(ctx->residual_norms, ctx->stagnation_iterations)) {
+    ctx->error = "no progress in " + std::to_string(ctx->stagnation_iterations) + " iterations";
+    return -1;   // unrecoverable: KINSOL stops and the increment is retried or cut back
+  }
   const Eigen::Map<const Eigen::VectorXd> z(N_VGetArrayPointer_Serial(u), n);
   const auto t0 = Clock::now();
   const bool ok = ctx->assembler->tangent(z, ctx->loads, ctx->K);
@@ -98,7 +113,17 @@ SUNLinearSolver_ID ls_id(SUNLinearSolver) { return SUNLINEARSOLVER_CUSTOM; }
 int ls_setup(SUNLinearSolver S, SUNMatrix) {
   auto* ctx = static_cast<NewtonContext*>(S->content);
   const auto t0 = Clock::now();
-  const bool ok = ctx->linear->factorize(ctx->K);
+  bool ok;
+  if (ctx->pseudo_shift > 0.0) {
+    // Switched evolution relaxation on the smallest residual so far: the pseudo time step grows
+    // as the residual falls and does not shrink again when a full step overshoots (nearly
+    // incompressible tissue makes every other residual large, see SolverOptions::line_search).
+    const std::vector<double>& r = ctx->residual_norms;
+    const double ratio = *std::min_element(r.begin(), r.end()) / std::max(r.front(), 1e-300);
+    ok = ctx->linear->factorize_shifted(ctx->K, ctx->pseudo_shift * ratio);
+  } else {
+    ok = ctx->linear->factorize(ctx->K);
+  }
   ctx->factorization_seconds += seconds_since(t0);
   ++ctx->factorizations;
   if (ctx->linear->last_was_fallback()) ++ctx->fallbacks;
@@ -122,8 +147,11 @@ int ls_free(SUNLinearSolver S) {
   return 0;
 }
 
+// KINSOL's own message, after what a callback said went wrong (KINSOL then only reports that the
+// callback failed).
 void error_handler(int, const char*, const char*, char* msg, void* user_data) {
-  static_cast<NewtonContext*>(user_data)->error = msg;
+  auto* ctx = static_cast<NewtonContext*>(user_data);
+  ctx->error = ctx->error.empty() ? std::string(msg) : ctx->error + " (" + msg + ")";
 }
 
 // One KINSOL solve (one load increment). RAII around the SUNDIALS objects.
@@ -184,9 +212,15 @@ class NewtonSolver {
   NewtonContext& context() { return ctx_; }
 
   // Solves R(z; loads) = 0 from z. Fills the record; returns true when converged.
+  // pseudo_transient: the steps of the pseudo-transient continuation instead of Newton steps.
   bool solve(Eigen::VectorXd& z, const LoadValues& loads, IncrementRecord& record,
-             ResidualDetails& details, bool line_search) {
+             ResidualDetails& details, bool line_search, bool pseudo_transient = false) {
     ctx_.loads = loads;
+    ctx_.pseudo_shift = pseudo_transient ? options_.pseudo_transient_shift : 0.0;
+    // The pseudo-transient iteration may pass through a long stretch without progress (the snap).
+    ctx_.stagnation_iterations = pseudo_transient ? 0 : options_.stagnation_iterations;
+    KINSetNumMaxIters(kmem_, pseudo_transient ? options_.pseudo_transient_iterations
+                                              : options_.max_newton_iterations);
     ctx_.residual_norms.clear();
     ctx_.error.clear();
     Eigen::VectorXd R;
@@ -284,6 +318,7 @@ nlohmann::json StepSummary::to_json() const {
   j["factorizations"] = factorizations;
   j["fallback_factorizations"] = fallback_factorizations;
   j["minres_iterations"] = minres_iterations;
+  j["pseudo_transient_increments"] = pseudo_transient_increments;
   j["wall_seconds"] = wall_seconds;
   j["assembly_seconds"] = assembly_seconds;
   j["factorization_seconds"] = factorization_seconds;
@@ -314,6 +349,7 @@ nlohmann::json SolveSummary::to_json() const {
   j["num_tets"] = num_tets;
   j["num_equations"] = num_equations;
   j["matrix_nonzeros"] = matrix_nonzeros;
+  j["factor_nonzeros"] = factor_nonzeros;
   j["wall_seconds"] = wall_seconds;
   if (!message.empty()) j["message"] = message;
   j["steps"] = nlohmann::json::array();
@@ -436,6 +472,20 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
                                  retry.message;
         record = retry;
       }
+      if (!ok && options.pseudo_transient) {
+        // From the last equilibrium, not the extrapolated guess: the pseudo time history then
+        // starts from a state that exists.
+        IncrementRecord ptc;
+        ptc.load_fraction = next;
+        z = z_last;
+        if (assembler.theta_equation() >= 0 && loads.hinge_mode == HingeMode::angle)
+          z[assembler.theta_equation()] = loads.hinge_angle;
+        ok = newton.solve(z, loads, ptc, details, false, true);
+        ptc.newton_iterations += record.newton_iterations;
+        ptc.message = ok ? "pseudo-transient" : record.message + "; pseudo-transient: " + ptc.message;
+        if (ok) ++out.pseudo_transient_increments;
+        record = ptc;
+      }
       out.newton_iterations += record.newton_iterations;
       if (options.verbose)
         std::fprintf(stderr, "  %s: load %.4f, %d Newton iterations, %s %s\n", out.name.c_str(),
@@ -498,6 +548,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
     }
     if (options.after_step) options.after_step(state, static_cast<int>(s));
   }
+  summary.factor_nonzeros = linear.factor_nonzeros();
   summary.wall_seconds = seconds_since(t_start);
   return summary;
 }

@@ -43,6 +43,20 @@ struct SolverOptions {
   // Predict each increment by linear extrapolation of the last two converged increments of the
   // step (the secant predictor), instead of starting from the last converged configuration.
   bool extrapolate = true;
+  // Give up on a Newton solve after this many iterations without a new smallest residual (0:
+  // never), instead of spending all max_newton_iterations on a diverging or cycling iterate.
+  int stagnation_iterations = 6;
+  // Pseudo-transient continuation (Kelley & Keyes 1998) for an increment that Newton could not
+  // solve, before it is cut back: steps (K + δ diag|K|) Δz = −R with δ = δ0 ‖R‖/‖R_0‖
+  // (switched evolution relaxation, Mulder & van Leer 1985), raised by decades where K + δ diag|K|
+  // is not positive definite. Far from equilibrium this is a damped (viscous) iteration that
+  // cannot be drawn to an unstable equilibrium; as ‖R‖ falls δ vanishes and the last steps are
+  // Newton steps. It passes the limit points that load control cannot: the fibre law loses
+  // stability on the descending active limb (docs/fe.md §8), where parts of a muscle snap to a
+  // longer fibre stretch.
+  bool pseudo_transient = true;
+  double pseudo_transient_shift = 1e-3;     // δ0
+  int pseudo_transient_iterations = 80;
   // Adaptive increments, as fractions of a step.
   double min_increment = 1e-4;
   double max_increment = 1.0;
@@ -72,6 +86,7 @@ struct StepSummary {
   int factorizations = 0;
   int fallback_factorizations = 0;     // tangent not positive definite (shifted Cholesky)
   long minres_iterations = 0;          // MINRES iterations those indefinite tangents took
+  int pseudo_transient_increments = 0; // increments solved by pseudo-transient continuation
   double wall_seconds = 0.0;
   double assembly_seconds = 0.0, factorization_seconds = 0.0, solve_seconds = 0.0;
   double max_displacement = 0.0;       // mm, over all nodes at the end of the step
@@ -88,6 +103,7 @@ struct SolveSummary {
   std::vector<StepSummary> steps;
   int num_nodes = 0, num_tets = 0, num_equations = 0;
   long matrix_nonzeros = 0;            // stored (upper triangle)
+  long factor_nonzeros = 0;            // nnz(L) of the Cholesky factor (0: never factorized)
   double wall_seconds = 0.0;
   std::string message;
   std::string report() const;          // human-readable table
