@@ -1,10 +1,16 @@
 // bench_fe: the spindle muscle under a 10-increment activation ramp (belly fibres pre-stretched by
-// 0.1, then α 0 -> 1 with both tendon ends held), at several mesh sizes. Prints, per size, the time
-// per Newton iteration split into assembly / factorization / solve, Newton iterations per
-// increment, the whole solve time and the peak resident memory (VmHWM).
+// 0.1, then α 0 -> 1), at several mesh sizes. Prints, per size, the time per Newton iteration split
+// into assembly / factorization / solve, Newton iterations per increment, the whole solve time and
+// the peak resident memory (VmHWM).
 //   bench_fe                  5k, 50k and 200k tets
 //   bench_fe 5000 50000       chosen target tet counts
+//   bench_fe --isotonic ...   the insertion free (default: both tendon ends held, isometric)
 //   BENCH_FE_VERBOSE=1 bench_fe ...   also one line per increment on stderr
+// Isometric (both ends held): the wide belly pulls its narrow ends onto the descending limb of the
+// active force–length curve (λ_s up to 1.55 at 25k tets), where the fibre law loses stability
+// (docs/fe.md §8); the ends then snap, in a mesh-dependent way. Isotonic (insertion free): the
+// belly shortens by about 13% (λ_s 0.93–0.97, the ascending limb), under active compression of
+// the matrix.
 #include <sys/resource.h>
 
 #include <chrono>
@@ -35,7 +41,7 @@ long peak_rss_kb() {
   return -1;
 }
 
-Problem spindle_problem(double refinement) {
+Problem spindle_problem(double refinement, bool isometric) {
   Problem p;
   SpindleOptions o;
   o.refinement = refinement;
@@ -52,7 +58,8 @@ Problem spindle_problem(double refinement) {
   DirichletCondition origin, insertion;
   origin.node_set = "origin";
   insertion.node_set = "insertion";
-  p.dirichlet = {origin, insertion};
+  p.dirichlet = {origin};
+  if (isometric) p.dirichlet.push_back(insertion);
   LoadStep pre;
   pre.name = "prestretch";
   pre.fibre["belly"] = FibreLoad{0.1, 0.0};
@@ -69,18 +76,31 @@ Problem spindle_problem(double refinement) {
 
 int main(int argc, char** argv) {
   std::vector<double> targets;
-  for (int i = 1; i < argc; ++i) targets.push_back(std::atof(argv[i]));
+  bool isometric = true;
+  for (int i = 1; i < argc; ++i) {
+    if (std::string(argv[i]) == "--isotonic") {
+      isometric = false;
+      continue;
+    }
+    const double n = std::atof(argv[i]);
+    if (!(n >= 100)) {
+      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100) or --isotonic\n", argv[i]);
+      return 2;
+    }
+    targets.push_back(n);
+  }
   if (targets.empty()) targets = {5000, 50000, 200000};
+  std::printf("spindle, %s\n", isometric ? "isometric (both ends held)" : "isotonic (insertion free)");
   std::printf("%9s %7s %8s %10s %6s %6s %8s %9s %9s %9s %6s %8s %8s\n", "tets", "nodes", "eqs",
               "nnz(K)", "incr", "newton", "it/incr", "asm s/it", "fac s/it", "sol s/it", "asm%",
               "total s", "VmHWM MB");
   for (double target : targets) {
     // The generator gives about 5k tets at refinement 1, growing like refinement³.
     double refinement = std::cbrt(target / 5000.0);
-    Problem p = spindle_problem(refinement);
+    Problem p = spindle_problem(refinement, isometric);
     for (int k = 0; k < 3; ++k) {   // calibrate to the target count
       refinement *= std::cbrt(target / p.mesh.num_tets());
-      p = spindle_problem(refinement);
+      p = spindle_problem(refinement, isometric);
     }
     SolverOptions options;
     options.growth_factor = 1.0;   // the ramp stays at its 10 increments
@@ -108,11 +128,11 @@ int main(int argc, char** argv) {
                 peak_rss_kb() / 1024.0, s.converged ? "" : "  NOT CONVERGED");
     if (!s.converged) std::printf("  %s\n", s.message.c_str());
     std::printf("  activation step: %d increments, %d Newton iterations, max |u| %.3f mm, %d of %d "
-                "factorizations were indefinite (shifted Cholesky, %ld MINRES iterations), %d "
+                "factorizations were indefinite (shifted Cholesky, %ld MINRES iterations, %d damped steps), %d "
                 "increments needed pseudo-transient continuation; nnz(L) %.1f M; process CPU time "
                 "%.2f s (wall %.2f s)\n",
                 a.increments, a.newton_iterations, a.max_displacement, a.fallback_factorizations,
-                a.factorizations, a.minres_iterations, a.pseudo_transient_increments,
+                a.factorizations, a.minres_iterations, a.damped_steps, a.pseudo_transient_increments,
                 s.factor_nonzeros / 1e6, cpu, total);
     std::fflush(stdout);
   }

@@ -4,6 +4,7 @@
 // prestretch arm scenarios --prestretch ... --sequence table7|FILE [--mesh LEVEL] --out result.json
 // All input (pre-stretches, mesh level, user mesh groups, scenario file) is checked before any
 // solve; outputs are written atomically.
+#include <cstdio>
 #include <filesystem>
 #include <iostream>
 #include <map>
@@ -25,7 +26,7 @@ namespace {
 struct ArmArgs {
   std::string mesh = "coarse", msh, out, vtu, prestretch, sequence = "table7";
   double rtol = 0.0, atol = 0.0;
-  bool quiet = false;
+  bool quiet = false, verbose = false;
 };
 
 arm::ArmModel load_model(const ArmArgs& a) {
@@ -39,6 +40,13 @@ arm::ProtocolOptions protocol_options(const ArmArgs& a) {
   arm::ProtocolOptions o;
   if (a.rtol > 0.0) o.solver.residual_tolerance = a.rtol;
   if (a.atol > 0.0) o.solver.absolute_residual_tolerance = a.atol;
+  o.solver.verbose = a.verbose;   // one line per increment on stderr
+  if (!a.quiet)
+    o.after_step = [](const arm::StepRecord& r) {
+      std::fprintf(stderr, "%s: %s, theta %.2f deg, %d Newton iterations, %.1f s\n", r.name.c_str(),
+                   r.converged ? "converged" : "FAILED", r.theta_deg, r.newton_iterations,
+                   r.wall_seconds);
+    };
   return o;
 }
 
@@ -91,7 +99,8 @@ void register_arm(CLI::App& app) {
     c->add_option("--mesh", args->mesh, "mesh level: coarse|medium|fine")->capture_default_str();
     c->add_option("--msh", args->msh, "a user's Gmsh .msh with the arm's physical groups");
     c->add_option("--out", args->out, "output file or directory")->required();
-    c->add_flag("--quiet", args->quiet, "no table on stdout");
+    c->add_flag("--quiet", args->quiet, "no table on stdout, no progress on stderr");
+    c->add_flag("--verbose", args->verbose, "one line per load increment on stderr");
   };
   auto* mesh = arm->add_subcommand("mesh", "write the arm model (VTU) and its tet counts");
   common(mesh);

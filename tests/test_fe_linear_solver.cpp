@@ -132,3 +132,25 @@ TEST(FeLinearSolver, PseudoTransientSolvesTheShiftedMatrix) {
   EXPECT_LT((x - shifted.partialPivLu().solve(b)).norm() / x.norm(), 1e-10);
   EXPECT_EQ(solver.minres_iterations(), 0);   // the shifted matrix is the system: no Krylov
 }
+
+TEST(FeLinearSolver, StalledMinresOnALargeSystemTakesTheShiftedStep) {
+  // Above ldlt_max_equations a MINRES that stops early returns (A + σ diag|A|)⁻¹ b, the damped
+  // step from the shifted factor, instead of paying for a simplicial LDLᵀ.
+  const UpperMatrix A = grid_laplacian(6, -3.0);   // a third of the spectrum negative
+  const Eigen::VectorXd b = random_vector(A.n, 5);
+  Eigen::VectorXd x(A.n);
+  CholmodOptions options;
+  options.inexact_tolerance = 1e-12;
+  options.ldlt_max_equations = 100;   // A has 216
+  CholmodSolver solver(options);
+  ASSERT_TRUE(solver.factorize(A));
+  const double sigma = solver.last_shift();
+  ASSERT_GT(sigma, 0.0);
+  ASSERT_TRUE(solver.solve(b.data(), x.data()));
+  EXPECT_EQ(solver.damped_steps(), 1);
+  const Eigen::MatrixXd shifted =
+      A.dense() + sigma * 3.0 * Eigen::MatrixXd::Identity(A.n, A.n);   // diag |6 − 3| = 3
+  EXPECT_LT((x - shifted.partialPivLu().solve(b)).norm() / x.norm(), 1e-10);
+  // The shifted matrix is positive definite, so x is a descent direction: bᵀx > 0.
+  EXPECT_GT(b.dot(x), 0.0);
+}

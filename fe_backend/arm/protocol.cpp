@@ -649,6 +649,7 @@ ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch
   int index = 0;
   auto keep = [&](StepRecord rec) {
     out.steps.push_back(rec);
+    if (options.after_step) options.after_step(rec);
     if (!vtu_directory.empty() && rec.converged) sim.write_vtu(vtu_directory, ++index);
     if (!rec.converged) {
       out.failed_step = rec.name;

@@ -10,6 +10,7 @@
 // penalty contact; the paper's two elastic bands (E 100 MPa, ν 0.3, 1 mm) over biceps and
 // brachioradialis become linear springs from mid-belly surface nodes to the nearest bone, k = E A/L.
 // Angles are elbow angles Θ in degrees (Θ = Θ_ini + θ_hinge, positive = flexion).
+#include <functional>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -30,6 +31,8 @@ using Prestretch = std::map<std::string, double>;
 // of a few mN on coarse meshes), at most 15 iterations and 1/64 of a step per increment so a
 // hopeless increment fails fast and the equilibrium search (below) takes over.
 fe::SolverOptions arm_solver_options();
+
+struct StepRecord;
 
 struct ProtocolOptions {
   fe::SolverOptions solver = arm_solver_options();   // Newton tolerances, cut-back (callbacks unused)
@@ -64,6 +67,8 @@ struct ProtocolOptions {
   bool predictor = false;
   // Activation changes are applied in this many pieces, each with its own equilibrium search.
   int activation_pieces = 8;
+  // Called as each load step of run_protocol ends (progress of a long run).
+  std::function<void(const StepRecord&)> after_step;
 };
 
 struct StepRecord {

@@ -331,7 +331,11 @@ bool CholmodSolver::solve(const double* b, double* x) {
       // ‖b‖ is an inexact Newton step (Dembo, Eisenstat & Steihaug 1982) and is taken as it is.
       // Near equilibrium the shift is small and MINRES reaches the full tolerance, so the final
       // iterations stay quadratic.
-          if (residual <= options_.inexact_tolerance) return true;
+      if (residual <= options_.inexact_tolerance) return true;
+      if (s.n > options_.ldlt_max_equations) {
+        ++damped_steps_;
+        return s.factor_solve(s.L, &s.common, b, x);
+      }
       // MINRES stalled: factor K itself with LDLᵀ from now on.
       const double* keep = static_cast<const double*>(s.A->x);
       const bool ok = s.factor_ldlt(s.K.values.data());

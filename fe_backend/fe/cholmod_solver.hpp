@@ -26,6 +26,12 @@ struct CholmodOptions {
   double inexact_tolerance = 0.1;    // accepted relative residual when MINRES stops early
   double initial_shift = 1e-4;       // σ of the first shifted factorization, relative to |K_ii|
   double max_shift = 10.0;
+  // When MINRES stops above inexact_tolerance: up to this many equations the simplicial LDLᵀ
+  // gives the exact Newton step; above it (22 s per LDLᵀ at 50k tets against 0.8 s for the
+  // supernodal LLᵀ) the step is (K + σ diag|K|)⁻¹ b from the shifted factor already at hand, a
+  // damped step along a descent direction of the potential energy (the matrix is positive
+  // definite) that the pseudo-transient continuation of the nonlinear solver builds on.
+  int ldlt_max_equations = 10000;
 };
 
 class CholmodSolver {
@@ -51,6 +57,7 @@ class CholmodSolver {
   bool last_was_fallback() const { return last_fallback_; }
   double last_shift() const { return last_shift_; }  // σ of the last factorization (0: none)
   long minres_iterations() const { return minres_iterations_; }   // total over all solves
+  int damped_steps() const { return damped_steps_; }  // shifted solves taken for a stalled MINRES
   const std::string& message() const { return message_; }
   long factor_nonzeros() const;                       // nnz(L) of the Cholesky factor
   std::string ordering() const;                       // ordering CHOLMOD chose
@@ -63,6 +70,7 @@ class CholmodSolver {
   bool last_fallback_ = false;
   double last_shift_ = 0.0;
   long minres_iterations_ = 0;
+  int damped_steps_ = 0;
   std::string message_;
 
   // Factors A + σ diag|A| for the smallest σ = σ_0 10^k ≤ max_shift that is positive definite.

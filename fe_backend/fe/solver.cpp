@@ -36,6 +36,7 @@ struct NewtonContext {
   double assembly_seconds = 0.0, factorization_seconds = 0.0, solve_seconds = 0.0;
   int factorizations = 0, fallbacks = 0;
   long minres_iterations = 0;           // Krylov iterations of shifted-preconditioned solves
+  int damped_steps = 0;                 // stalled MINRES solves replaced by the shifted step
   std::vector<double> residual_norms;   // ||R||_inf at the start of each Newton iteration
   std::string error;                    // last problem reported by a callback or by KINSOL
   int stagnation_iterations = 0;        // 0: no stagnation test
@@ -137,9 +138,11 @@ int ls_solve(SUNLinearSolver S, SUNMatrix, N_Vector x, N_Vector b, realtype) {
   auto* ctx = static_cast<NewtonContext*>(S->content);
   const auto t0 = Clock::now();
   const long minres0 = ctx->linear->minres_iterations();
+  const int damped0 = ctx->linear->damped_steps();
   const bool ok = ctx->linear->solve(N_VGetArrayPointer_Serial(b), N_VGetArrayPointer_Serial(x));
   ctx->solve_seconds += seconds_since(t0);
   ctx->minres_iterations += ctx->linear->minres_iterations() - minres0;
+  ctx->damped_steps += ctx->linear->damped_steps() - damped0;
   return ok ? SUNLS_SUCCESS : SUNLS_PACKAGE_FAIL_REC;
 }
 int ls_free(SUNLinearSolver S) {
@@ -319,6 +322,7 @@ nlohmann::json StepSummary::to_json() const {
   j["fallback_factorizations"] = fallback_factorizations;
   j["minres_iterations"] = minres_iterations;
   j["pseudo_transient_increments"] = pseudo_transient_increments;
+  j["damped_steps"] = damped_steps;
   j["wall_seconds"] = wall_seconds;
   j["assembly_seconds"] = assembly_seconds;
   j["factorization_seconds"] = factorization_seconds;
@@ -414,6 +418,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
                  s0 = ctx.solve_seconds;
     const int nf0 = ctx.factorizations, fb0 = ctx.fallbacks;
     const long mr0 = ctx.minres_iterations;
+    const int ds0 = ctx.damped_steps;
 
     // Start values (a mode switch starts from the current θ and moment) and targets.
     LoadValues start = state.loads;
@@ -540,6 +545,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
     out.factorizations = ctx.factorizations - nf0;
     out.fallback_factorizations = ctx.fallbacks - fb0;
     out.minres_iterations = ctx.minres_iterations - mr0;
+    out.damped_steps = ctx.damped_steps - ds0;
     summary.steps.push_back(out);
     if (!out.converged) {
       summary.converged = false;

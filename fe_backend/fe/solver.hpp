@@ -87,6 +87,7 @@ struct StepSummary {
   int fallback_factorizations = 0;     // tangent not positive definite (shifted Cholesky)
   long minres_iterations = 0;          // MINRES iterations those indefinite tangents took
   int pseudo_transient_increments = 0; // increments solved by pseudo-transient continuation
+  int damped_steps = 0;                // stalled MINRES solves replaced by the shifted step
   double wall_seconds = 0.0;
   double assembly_seconds = 0.0, factorization_seconds = 0.0, solve_seconds = 0.0;
   double max_displacement = 0.0;       // mm, over all nodes at the end of the step
