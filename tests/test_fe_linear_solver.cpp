@@ -82,14 +82,21 @@ TEST(FeLinearSolver, IndefiniteSolvedByShiftedCholeskyAndMinres) {
   EXPECT_GT(solver.minres_iterations(), 0);
   EXPECT_LE(solver.minres_iterations(), 30);
   EXPECT_LT(relative_error(A, x, b), 1e-8);
-  // The next positive definite matrix of the same pattern goes back to the plain factorization.
+  // After an indefinite tangent the next two of the pattern go straight to the shifted factor
+  // (and MINRES still solves them exactly); the third gets the plain factorization again.
   const UpperMatrix B = grid_laplacian(8, 0.5);
+  for (int k = 0; k < 2; ++k) {
+    ASSERT_TRUE(solver.factorize(B));
+    EXPECT_TRUE(solver.last_was_fallback());
+    ASSERT_TRUE(solver.solve(b.data(), x.data()));
+    EXPECT_LT(relative_error(B, x, b), 1e-9);
+  }
   ASSERT_TRUE(solver.factorize(B));
   EXPECT_FALSE(solver.last_was_fallback());
   ASSERT_TRUE(solver.solve(b.data(), x.data()));
   EXPECT_LT(relative_error(B, x, b), 1e-10);
-  EXPECT_EQ(solver.fallbacks(), 1);
-  EXPECT_EQ(solver.factorizations(), 2);
+  EXPECT_EQ(solver.fallbacks(), 3);
+  EXPECT_EQ(solver.factorizations(), 4);
 }
 
 TEST(FeLinearSolver, ManyNegativeEigenvaluesStillSolvedExactly) {

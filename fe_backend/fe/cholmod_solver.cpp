@@ -35,6 +35,10 @@ struct CholmodSolver::Impl {
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
   int n = 0;
   double shift_hint = 0.0;           // σ to try first at the next indefinite tangent
+  // After a tangent that was not positive definite the next ones, a Newton iteration later, most
+  // likely are not either: their plain Cholesky attempt (nearly a whole factorization before it
+  // meets the failing pivot) is skipped this many more times, then tried again.
+  int skip_plain = 0;
 
   Impl() {
     cholmod_start(&common);
@@ -214,7 +218,10 @@ bool CholmodSolver::factorize(const UpperMatrix& M) {
     }
   }
   double* values = const_cast<double*>(M.values.data());
-  if (s.factor_llt(values)) {
+  const bool skipped = s.skip_plain > 0;
+  if (skipped) {
+    --s.skip_plain;
+  } else if (s.factor_llt(values)) {
     s.active = Impl::Active::llt;
     return true;
   }
@@ -226,7 +233,10 @@ bool CholmodSolver::factorize(const UpperMatrix& M) {
   s.K.values = M.values;
   if (factor_smallest_shift(M, s.shift_hint)) {
     s.active = Impl::Active::shifted;
-    s.shift_hint = std::max(last_shift_ / 10.0, 1e-10);   // drift down again on later tangents
+    if (!skipped) s.skip_plain = 2;
+    // The next indefinite tangent starts at this σ while the plain attempts are skipped, and a
+    // decade lower after a plain attempt has failed again.
+    s.shift_hint = s.skip_plain > 0 ? last_shift_ : std::max(last_shift_ / 10.0, 1e-10);
     s.A->x = values;
     return true;
   }
