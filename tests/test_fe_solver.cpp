@@ -252,6 +252,25 @@ TEST(FeSolver, RigidLeverMomentMatchesHandCalculation) {
   EXPECT_NEAR(s2.steps[1].hinge_angle, std::acos(0.6), 1e-9);
   EXPECT_NEAR(s2.steps[1].hinge_moment, M, 1e-12 * M);
   EXPECT_GT(s2.steps[1].fallback_factorizations, 0);
+
+  // A joint stop at θ_max = 0.3 (stiffness k) and a moment M' = 1.2 P L that the lever alone
+  // cannot hold at any angle: the lever rests on the stop where P L cos θ + k (θ − 0.3) = M',
+  // found here by bisection on [0.3, 0.5] (the left-hand side rises through M' there).
+  const double k = 1000.0, stop = 0.3, M_stop = 1.2 * P * L;
+  p.hinge->angle_max = stop;
+  p.hinge->stop_stiffness = k;
+  p.steps[1].hinge_moment = M_stop;
+  auto balance = [&](double th) { return P * L * std::cos(th) + k * (th - stop) - M_stop; };
+  double lo = stop, hi = 0.5;
+  ASSERT_LT(balance(lo), 0.0);
+  ASSERT_GT(balance(hi), 0.0);
+  for (int i = 0; i < 200; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (balance(mid) > 0.0 ? hi : lo) = mid;
+  }
+  const SolveSummary s3 = solve(p, options);
+  ASSERT_TRUE(s3.converged) << s3.report();
+  EXPECT_NEAR(s3.steps[1].hinge_angle, lo, 1e-9);
 }
 
 // A deformable bar fixed at one end whose other end is carried by the hinge (a muscle inserting

@@ -234,6 +234,11 @@ fe::Problem arm_problem(const ArmModel& model, const ProtocolOptions& options) {
   h.axis_direction = model.hinge_axis;
   h.mass = model.forearm_mass_t;
   h.centre_of_mass = model.forearm_centre_of_mass;
+  // The elbow stops (in the moment balance of moment-mode solves; the angle search adds them
+  // itself through stop_moment).
+  h.angle_min = rad(options.theta_min_deg - model.theta_ini_deg);
+  h.angle_max = rad(options.theta_max_deg - model.theta_ini_deg);
+  h.stop_stiffness = options.stop_stiffness_Nmm_per_rad;
   p.hinge = h;
 
   // Contact candidates: boundary nodes that are neither tied to a bone nor already inside the
@@ -431,6 +436,20 @@ StepRecord ArmSimulation::equilibrium(fe::LoadStep loads, double moment) {
   loads.hinge_angle = impl_->state.hinge_angle;
   accumulate(total, run(loads));
   if (!total.converged) return finish();
+  if (options_.release_in_moment_mode) {
+    const fe::State held = impl_->state;
+    fe::LoadStep release = loads;
+    release.hinge_angle.reset();
+    release.hinge_moment = moment;
+    const StepRecord part = run(release);
+    if (part.converged) {
+      accumulate(total, part);
+      return finish();
+    }
+    total.newton_iterations += part.newton_iterations;   // spent, then the angle search
+    total.failed_increments += part.failed_increments;
+    impl_->state = held;
+  }
   const fe::RigidHinge& h = *impl_->problem.hinge;
   const double scale = std::max({std::abs(moment), 100.0,
                                  h.mass * options_.gravity.norm() * (h.centre_of_mass - h.axis_point).norm()});

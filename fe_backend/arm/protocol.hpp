@@ -62,6 +62,12 @@ struct ProtocolOptions {
   double theta_min_deg = -10.0, theta_max_deg = 150.0;
   double stop_stiffness_Nmm_per_rad = 1e5;
   double search_min_deg = -60.0, search_max_deg = 200.0;   // no equilibrium in between: failed
+  // Before the angle search, release the hinge in moment mode: one FE solve with θ an unknown
+  // and the stops in the moment balance, the moment ramped from the holding reaction to the
+  // applied one. Where Newton overshoots, the solver's pseudo-transient continuation damps θ
+  // with the rest (fe/solver.hpp). If that solve fails, the angle search runs from the held
+  // state.
+  bool release_in_moment_mode = true;
   // Linear-along-the-muscle predictor of each hinge move (off: it stretches the stiff tendons and
   // made the first iterate worse on the stand-in arm).
   bool predictor = false;

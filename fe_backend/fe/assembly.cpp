@@ -486,7 +486,9 @@ bool Assembler::residual(const Eigen::VectorXd& z, const LoadValues& loads, Eige
           axis_c_ + rotation(axis_n_, theta(z)) * (h.centre_of_mass - axis_c_);
       reaction -= axis_n_.cross(xg - axis_c_).dot(h.mass * loads.gravity);
     }
-    R[theta_equation_] = loads.hinge_mode == HingeMode::moment ? reaction - loads.hinge_moment : 0.0;
+    R[theta_equation_] = loads.hinge_mode == HingeMode::moment
+                             ? reaction + stop_moment(theta(z)) - loads.hinge_moment
+                             : 0.0;
   }
   if (details) {
     details->nodal_residual = r;
@@ -497,6 +499,20 @@ bool Assembler::residual(const Eigen::VectorXd& z, const LoadValues& loads, Eige
     details->external_force_norm = fmax;
   }
   return true;
+}
+
+double Assembler::stop_moment(double theta) const {
+  if (!problem_.hinge) return 0.0;
+  const RigidHinge& h = *problem_.hinge;
+  if (theta > h.angle_max) return h.stop_stiffness * (theta - h.angle_max);
+  if (theta < h.angle_min) return h.stop_stiffness * (theta - h.angle_min);
+  return 0.0;
+}
+
+double Assembler::stop_stiffness(double theta) const {
+  if (!problem_.hinge) return 0.0;
+  const RigidHinge& h = *problem_.hinge;
+  return theta > h.angle_max || theta < h.angle_min ? h.stop_stiffness : 0.0;
 }
 
 bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, UpperMatrix& K) const {
@@ -549,7 +565,7 @@ bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, Upper
             axis_c_ + rotation(axis_n_, theta(z)) * (h.centre_of_mass - axis_c_);
         extra -= axis_n_.cross(axis_n_.cross(xg - axis_c_)).dot(h.mass * loads.gravity);
       }
-      K.values[tt] += extra;
+      K.values[tt] += extra + stop_stiffness(theta(z));
     }
   }
   return true;

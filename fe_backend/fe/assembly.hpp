@@ -55,6 +55,9 @@ class Assembler {
   // Unknowns from a displacement field and θ (the free components are copied).
   Eigen::VectorXd unknowns(const Eigen::Matrix3Xd& displacement, double theta) const;
   double theta(const Eigen::VectorXd& z) const;
+  // Moment of the hinge's joint stops at θ (N·mm; 0 inside the range) and its derivative.
+  double stop_moment(double theta) const;
+  double stop_stiffness(double theta) const;
 
   // R(z). In angle mode the θ equation is satisfied by construction (θ = z[θ] is set by the
   // caller) and its residual is 0. Returns false when an element or nodal volume is inverted.

@@ -51,6 +51,11 @@ struct RigidHinge {
   Eigen::Vector3d axis_direction = Eigen::Vector3d::UnitZ();   // normalized on use
   double mass = 0.0;                                            // t
   Eigen::Vector3d centre_of_mass = Eigen::Vector3d::Zero();     // reference position, mm
+  // Joint stops: outside [angle_min, angle_max] (rad, θ = 0 the reference pose) a rotational
+  // spring of stop_stiffness (N·mm/rad) adds stop_stiffness · (θ − bound) to the moment balance
+  // (0: no stops).
+  double angle_min = -1e300, angle_max = 1e300;
+  double stop_stiffness = 0.0;
 };
 
 // Frictionless penalty contact of deformable nodes with a rigid capsule (the segment a-b swept by
