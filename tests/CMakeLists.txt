@@ -60,6 +60,7 @@ prestretch_test(test_line_of_action SOURCES test_line_of_action.cpp LIBS prestre
 # --- arm ---
 prestretch_test(test_arm_contact SOURCES test_arm_contact.cpp LIBS prestretch::fe)
 prestretch_test(test_arm_protocol SOURCES test_arm_protocol.cpp LIBS prestretch::arm LABELS slow)
+prestretch_test(test_arm_coarse_protocol SOURCES test_arm_coarse_protocol.cpp LIBS prestretch::arm LABELS slow)
 prestretch_test(test_arm_geometry SOURCES test_arm_geometry.cpp LIBS prestretch::arm)
 prestretch_test(test_arm_backend SOURCES test_arm_backend.cpp LIBS prestretch::arm)
 prestretch_test(test_arm_geometry_fine SOURCES test_arm_geometry_fine.cpp LIBS prestretch::arm LABELS slow)

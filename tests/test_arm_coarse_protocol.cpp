@@ -1,0 +1,49 @@
+// The whole protocol LS-1 … LS-7 on the coarse arm at the paper's optimal design (Table 6:
+// an 0.41137, bi 0.1574, ba 0.35413, br 0.19412, tr 0.4252): every step converges, the range of
+// motion lies between 40° and 150° (issue goal), the physiology has the right signs (gravity
+// extends with the humerus vertical, extensors extend, flexors flex, the stretched antagonist
+// pulls harder), switching the extensors off returns to the LS-3 state (the law has a
+// potential), the bones are not penetrated by more than 0.2 mm, and LS-7 is eqs. 11–12 of the
+// paper applied to the step angles. About 100 s on two cores (label slow).
+#include <gtest/gtest.h>
+
+#include "fe_backend/arm/arm_model.hpp"
+#include "fe_backend/arm/protocol.hpp"
+
+using namespace prestretch::arm;
+
+TEST(ArmCoarseProtocol, PaperOptimumGivesAPlausibleRangeOfMotion) {
+  const ArmModel model = build_arm(ArmOptions{});
+  ASSERT_LE(model.mesh.num_tets(), 8000);   // the coarse level
+  const Prestretch optimum = {{"an", 0.41137}, {"bi", 0.1574}, {"ba", 0.35413}, {"br", 0.19412},
+                              {"tr", 0.4252}};
+  const ProtocolSummary s = run_protocol(model, optimum);
+  ASSERT_TRUE(s.converged) << s.failed_step << ": " << s.message;
+  ASSERT_EQ(s.steps.size(), 6u);
+  const auto& ls3 = s.steps[2];
+  const auto& ls4 = s.steps[3];
+  const auto& ls5 = s.steps[4];
+  const auto& ls6 = s.steps[5];
+
+  EXPECT_NEAR(s.steps[1].theta_deg, model.theta_ini_deg, 1e-9);   // LS-2 holds Θ_ini
+  EXPECT_LT(s.theta_ls3, model.theta_ini_deg - 5.0);              // gravity extends
+  EXPECT_LT(s.theta_ex, s.theta_ls3 - 5.0);                       // extensors extend
+  EXPECT_NEAR(ls5.theta_deg, s.theta_ls3, 0.05);                  // extensors off: back to LS-3
+  EXPECT_GT(s.theta_fl, ls5.theta_deg + 5.0);                     // flexors flex
+  // The triceps, stretched by the flexion, carries more (passive) force than at LS-3; the
+  // active triceps of LS-4 carries far more than either.
+  EXPECT_GT(ls6.force_N.at("tr"), ls3.force_N.at("tr"));
+  EXPECT_GT(ls4.force_N.at("tr"), 5.0 * ls6.force_N.at("tr"));
+  for (const StepRecord& r : s.steps) EXPECT_LT(r.max_penetration_mm, 0.2) << r.name;
+
+  // LS-7, eqs. 11–12: rotations from Θ_ini.
+  EXPECT_NEAR(s.flexion, s.theta_fl - model.theta_ini_deg, 1e-12);
+  EXPECT_NEAR(s.extension, model.theta_ini_deg - s.theta_ex, 1e-12);
+  EXPECT_NEAR(s.rom, s.flexion + s.extension, 1e-12);
+  EXPECT_NEAR(s.r, s.flexion / s.rom, 1e-12);
+  EXPECT_GT(s.rom, 40.0);
+  EXPECT_LT(s.rom, 150.0);
+  EXPECT_GT(s.r, 0.0);
+  EXPECT_LT(s.r, 1.0);
+  EXPECT_GT(s.elbow_moment_Nmm, 0.0);
+}
