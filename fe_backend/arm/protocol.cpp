@@ -431,6 +431,21 @@ StepRecord ArmSimulation::equilibrium(fe::LoadStep loads, double moment) {
     if (total.converged) total.message.clear();   // failures of retried sub-steps
     return total;
   };
+  // 0. The loads ramped with the hinge free (moment mode), the arm moving as they grow.
+  if (options_.free_ramp) {
+    const fe::State start = impl_->state;
+    fe::LoadStep free = loads;
+    free.hinge_angle.reset();
+    free.hinge_moment = moment;
+    const StepRecord part = run(free);
+    if (part.converged) {
+      accumulate(total, part);
+      return finish();
+    }
+    total.newton_iterations += part.newton_iterations;   // spent, then the held ramp
+    total.failed_increments += part.failed_increments;
+    impl_->state = start;
+  }
   // 1. The loads with the hinge held where it is.
   loads.hinge_moment.reset();
   loads.hinge_angle = impl_->state.hinge_angle;

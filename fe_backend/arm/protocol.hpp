@@ -68,6 +68,9 @@ struct ProtocolOptions {
   // with the rest (fe/solver.hpp). If that solve fails, the angle search runs from the held
   // state.
   bool release_in_moment_mode = true;
+  // Before all of that, try the loads ramped with the hinge free from the start (moment mode):
+  // the arm moves while the activation grows, as in the paper's dynamic relaxation.
+  bool free_ramp = true;
   // Linear-along-the-muscle predictor of each hinge move (off: it stretches the stiff tendons and
   // made the first iterate worse on the stand-in arm).
   bool predictor = false;
