@@ -336,7 +336,8 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     r.check_keys(t, {"residual_tolerance", "absolute_residual_tolerance", "max_newton_iterations",
                      "min_increment", "max_increment", "growth_factor", "cutback_factor",
                      "line_search", "extrapolate", "verbose", "stagnation_iterations",
-                     "pseudo_transient", "pseudo_transient_shift", "pseudo_transient_iterations"},
+                     "pseudo_transient", "pseudo_transient_shift", "pseudo_transient_iterations",
+                     "pseudo_transient_sticky"},
                  "[solver]");
     SolverOptions& o = out.options;
     if (t.get("residual_tolerance")) o.residual_tolerance = r.positive(t, "residual_tolerance", "[solver]");
@@ -356,6 +357,8 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     if (o.stagnation_iterations < 0)
       r.fail(t.get("stagnation_iterations"), "[solver].stagnation_iterations must be >= 0 (0: off)");
     o.pseudo_transient = r.boolean(t, "pseudo_transient", o.pseudo_transient, "[solver]");
+    o.pseudo_transient_sticky =
+        r.boolean(t, "pseudo_transient_sticky", o.pseudo_transient_sticky, "[solver]");
     if (t.get("pseudo_transient_shift"))
       o.pseudo_transient_shift = r.positive(t, "pseudo_transient_shift", "[solver]");
     o.pseudo_transient_iterations =

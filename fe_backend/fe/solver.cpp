@@ -444,6 +444,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
     bool have_previous = false;
     double previous_increment = 0.0;
     double increment = std::min(1.0 / step.increments, options.max_increment);
+    bool pseudo_transient_first = false;
     out.converged = true;
     while (fraction < 1.0 - 1e-12) {
       const double next = std::min(1.0, fraction + increment);
@@ -465,32 +466,51 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
       record.load_fraction = next;
       ResidualDetails details;
       const Eigen::VectorXd z_start = z;
-      bool ok = newton.solve(z, loads, record, details, options.line_search);
-      if (!ok && options.retry_other_strategy) {
-        IncrementRecord retry;
-        retry.load_fraction = next;
-        z = z_start;
-        ok = newton.solve(z, loads, retry, details, !options.line_search);
-        retry.newton_iterations += record.newton_iterations;
-        if (!ok) retry.message = record.message + "; retried with " +
-                                 (options.line_search ? "full Newton" : "line search") + ": " +
-                                 retry.message;
-        record = retry;
+      // Attempts in order: Newton with the configured globalization, Newton with the other one,
+      // pseudo-transient continuation; once an increment of this step has needed the last, the
+      // step's later increments try it first (the instability that needed it is still there).
+      enum class Attempt { newton, other_newton, pseudo_transient };
+      std::vector<Attempt> attempts = {Attempt::newton};
+      if (options.retry_other_strategy) attempts.push_back(Attempt::other_newton);
+      if (options.pseudo_transient) {
+        if (pseudo_transient_first) attempts.insert(attempts.begin(), Attempt::pseudo_transient);
+        else attempts.push_back(Attempt::pseudo_transient);
       }
-      if (!ok && options.pseudo_transient) {
-        // From the last equilibrium, not the extrapolated guess: the pseudo time history then
-        // starts from a state that exists.
-        IncrementRecord ptc;
-        ptc.load_fraction = next;
-        z = z_last;
-        if (assembler.theta_equation() >= 0 && loads.hinge_mode == HingeMode::angle)
-          z[assembler.theta_equation()] = loads.hinge_angle;
-        ok = newton.solve(z, loads, ptc, details, false, true);
-        ptc.newton_iterations += record.newton_iterations;
-        ptc.message = ok ? "pseudo-transient" : record.message + "; pseudo-transient: " + ptc.message;
-        if (ok) ++out.pseudo_transient_increments;
-        record = ptc;
+      bool ok = false;
+      int spent = 0;
+      std::string failures;
+      for (const Attempt a : attempts) {
+        IncrementRecord attempt;
+        attempt.load_fraction = next;
+        if (a == Attempt::pseudo_transient) {
+          // From the last equilibrium, not the extrapolated guess: the pseudo time history then
+          // starts from a state that exists.
+          z = z_last;
+          if (assembler.theta_equation() >= 0 && loads.hinge_mode == HingeMode::angle)
+            z[assembler.theta_equation()] = loads.hinge_angle;
+        } else {
+          z = z_start;
+        }
+        const bool line_search = a == Attempt::other_newton ? !options.line_search : options.line_search;
+        ok = newton.solve(z, loads, attempt, details, line_search, a == Attempt::pseudo_transient);
+        spent += attempt.newton_iterations;
+        const char* label = a == Attempt::pseudo_transient ? "pseudo-transient"
+                            : line_search                  ? "line search"
+                                                           : "full Newton";
+        if (ok) {
+          if (a == Attempt::pseudo_transient) {
+            ++out.pseudo_transient_increments;
+            pseudo_transient_first = options.pseudo_transient_sticky;
+            attempt.message = label;
+          }
+          record = attempt;
+          break;
+        }
+        failures += (failures.empty() ? "" : "; ") + std::string(label) + ": " + attempt.message;
+        record = attempt;
       }
+      record.newton_iterations = spent;
+      if (!ok) record.message = failures;
       out.newton_iterations += record.newton_iterations;
       if (options.verbose)
         std::fprintf(stderr, "  %s: load %.4f, %d Newton iterations, %s %s\n", out.name.c_str(),
