@@ -513,9 +513,9 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
       if (!ok) record.message = failures;
       out.newton_iterations += record.newton_iterations;
       if (options.verbose)
-        std::fprintf(stderr, "  %s: load %.4f, %d Newton iterations, %s %s\n", out.name.c_str(),
-                     next, record.newton_iterations, ok ? "converged" : "FAILED",
-                     record.message.c_str());
+        std::fprintf(stderr, "  %s: load %.4f, %d Newton iterations, %s %s (step %.1f s)\n",
+                     out.name.c_str(), next, record.newton_iterations, ok ? "converged" : "FAILED",
+                     record.message.c_str(), seconds_since(t_step));
       out.history.push_back(record);
       if (ok) {
         z_previous = z_last;

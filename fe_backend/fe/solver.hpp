@@ -57,8 +57,9 @@ struct SolverOptions {
   bool pseudo_transient = true;
   double pseudo_transient_shift = 1e-3;     // δ0
   int pseudo_transient_iterations = 80;
-  // After an increment that needed it, the step's later increments try it first.
-  bool pseudo_transient_sticky = true;
+  // After an increment that needed it, the step's later increments try it first. Off by default:
+  // on the coarse arm it made one design point slower (112.6 s against 100.8 s, docs/fe.md §4).
+  bool pseudo_transient_sticky = false;
   // Adaptive increments, as fractions of a step.
   double min_increment = 1e-4;
   double max_increment = 1.0;
