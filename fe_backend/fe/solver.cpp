@@ -467,8 +467,8 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
       ResidualDetails details;
       const Eigen::VectorXd z_start = z;
       // Attempts in order: Newton with the configured globalization, Newton with the other one,
-      // pseudo-transient continuation; once an increment of this step has needed the last, the
-      // step's later increments try it first (the instability that needed it is still there).
+      // pseudo-transient continuation. With pseudo_transient_sticky, once an increment of this
+      // step has needed the last, the step's later increments try it first.
       enum class Attempt { newton, other_newton, pseudo_transient };
       std::vector<Attempt> attempts = {Attempt::newton};
       if (options.retry_other_strategy) attempts.push_back(Attempt::other_newton);

@@ -1,9 +1,9 @@
 #pragma once
 // Quasi-static load-stepping solver: each step ramps its targets linearly in adaptive increments;
 // each increment is solved by SUNDIALS KINSOL (Newton, Jacobian every iteration, full steps with
-// a line-search retry)
-// with a CHOLMOD supernodal Cholesky linear solver (LDLᵀ / LU fallback when the tangent is not
-// positive definite).
+// a line-search retry, then pseudo-transient continuation) with a CHOLMOD supernodal Cholesky
+// linear solver (shifted Cholesky + MINRES when the tangent is not positive definite,
+// cholmod_solver.hpp).
 #include <Eigen/Dense>
 #include <functional>
 #include <map>
