@@ -431,40 +431,30 @@ StepRecord ArmSimulation::equilibrium(fe::LoadStep loads, double moment) {
     if (total.converged) total.message.clear();   // failures of retried sub-steps
     return total;
   };
-  // 0. The loads ramped with the hinge free (moment mode), the arm moving as they grow.
-  if (options_.free_ramp) {
-    const fe::State start = impl_->state;
-    fe::LoadStep free = loads;
-    free.hinge_angle.reset();
-    free.hinge_moment = moment;
-    const StepRecord part = run(free);
+  // One moment-mode solve of `step` from the current state; on failure the state is restored
+  // and only the iterations spent are kept.
+  auto moment_mode = [&](fe::LoadStep step) {
+    const fe::State before = impl_->state;
+    step.hinge_angle.reset();
+    step.hinge_moment = moment;
+    const StepRecord part = run(step);
     if (part.converged) {
       accumulate(total, part);
-      return finish();
+      return true;
     }
-    total.newton_iterations += part.newton_iterations;   // spent, then the held ramp
+    total.newton_iterations += part.newton_iterations;
     total.failed_increments += part.failed_increments;
-    impl_->state = start;
-  }
-  // 1. The loads with the hinge held where it is.
+    impl_->state = before;
+    return false;
+  };
+  // 1. The loads ramped with the hinge free, the arm moving as they grow.
+  if (options_.free_ramp && moment_mode(loads)) return finish();
+  // 2. The loads with the hinge held where it is, then the hinge released in moment mode.
   loads.hinge_moment.reset();
   loads.hinge_angle = impl_->state.hinge_angle;
   accumulate(total, run(loads));
   if (!total.converged) return finish();
-  if (options_.release_in_moment_mode) {
-    const fe::State held = impl_->state;
-    fe::LoadStep release = loads;
-    release.hinge_angle.reset();
-    release.hinge_moment = moment;
-    const StepRecord part = run(release);
-    if (part.converged) {
-      accumulate(total, part);
-      return finish();
-    }
-    total.newton_iterations += part.newton_iterations;   // spent, then the angle search
-    total.failed_increments += part.failed_increments;
-    impl_->state = held;
-  }
+  if (options_.release_in_moment_mode && moment_mode(loads)) return finish();
   const fe::RigidHinge& h = *impl_->problem.hinge;
   const double scale = std::max({std::abs(moment), 100.0,
                                  h.mass * options_.gravity.norm() * (h.centre_of_mass - h.axis_point).norm()});
@@ -521,7 +511,7 @@ StepRecord ArmSimulation::equilibrium(fe::LoadStep loads, double moment) {
   double step = rad(options_.search_step_deg);
   double b = a, gb = ga;
   bool ok = true;
-  for (;;) {   // 2. follow the arm until the out-of-balance moment changes sign
+  for (;;) {   // 3a. follow the arm until the out-of-balance moment changes sign
     b = a + direction * step;
     const double theta_b = model_.theta_ini_deg + deg(b);
     if (theta_b < options_.search_min_deg || theta_b > options_.search_max_deg) {
@@ -539,7 +529,7 @@ StepRecord ArmSimulation::equilibrium(fe::LoadStep loads, double moment) {
     ga = gb;
     step = std::min(step * 1.5, rad(options_.max_search_step_deg));
   }
-  // 3. Illinois regula falsi on the bracket [a, b]; the last solve is the answer.
+  // 3b. Illinois regula falsi on the bracket [a, b]; the last solve is the answer.
   for (int it = 0; it < 60; ++it) {
     const double c = b - gb * (b - a) / (gb - ga);
     const double gc = g_at(c, &ok);

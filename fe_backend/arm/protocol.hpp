@@ -50,27 +50,26 @@ struct ProtocolOptions {
   double band_modulus = 100.0, band_thickness = 1.0, band_width = 10.0;
   int band_nodes = 8;
   double lower_bound = 0.05, upper_bound = 0.45;   // paper Table 5
-  // Free-hinge steps: the loads are ramped with the hinge held, then the hinge is released and
-  // followed in angle mode, in the direction the out-of-balance moment turns it, to the first
-  // angle where the reaction equals the applied moment (stepping, then Illinois regula falsi).
-  // The forearm's passive stiffness is tiny next to gravity (a few N·mm/deg), so a Newton step on
-  // θ in moment mode overshoots by tens of degrees and inverts elements; the angle-controlled
-  // search always solves a well-posed problem. Elbow stops as the yardstick (olecranon, paper
-  // 2.3.1): a stiff rotational spring outside [theta_min_deg, theta_max_deg].
+  // Free-hinge steps (LS-1, LS-3 … LS-6) take the first of these that converges (docs/arm.md):
+  // 1. free_ramp: one FE solve in moment mode (θ an unknown, the elbow stops in the moment
+  //    balance), the step's loads and the hinge moment ramped together, so the arm moves while
+  //    they grow;
+  // 2. the loads ramped with the hinge held, then, with release_in_moment_mode, one moment-mode
+  //    solve that ramps the hinge moment from the holding reaction to the applied one;
+  // 3. from the held state, the angle search: the hinge followed in angle mode in the direction
+  //    the out-of-balance moment turns it, to the first angle where the reaction equals the
+  //    applied moment (stepping, then Illinois regula falsi).
+  // A full Newton step on θ overshoots by tens of degrees (the forearm's condensed stiffness is a
+  // few N·mm/deg against a gravity moment of ~2700 N·mm); in moment mode the solver's
+  // pseudo-transient continuation damps it (fe/solver.hpp). Elbow stops as the yardstick
+  // (olecranon, paper 2.3.1): a stiff rotational spring outside [theta_min_deg, theta_max_deg].
+  bool free_ramp = true;
+  bool release_in_moment_mode = true;
   double search_step_deg = 4.0, max_search_step_deg = 8.0;
   double moment_tolerance = 1e-4;    // relative to max(|M|, forearm weight moment, 100 N·mm)
   double theta_min_deg = -10.0, theta_max_deg = 150.0;
   double stop_stiffness_Nmm_per_rad = 1e5;
   double search_min_deg = -60.0, search_max_deg = 200.0;   // no equilibrium in between: failed
-  // Before the angle search, release the hinge in moment mode: one FE solve with θ an unknown
-  // and the stops in the moment balance, the moment ramped from the holding reaction to the
-  // applied one. Where Newton overshoots, the solver's pseudo-transient continuation damps θ
-  // with the rest (fe/solver.hpp). If that solve fails, the angle search runs from the held
-  // state.
-  bool release_in_moment_mode = true;
-  // Before all of that, try the loads ramped with the hinge free from the start (moment mode):
-  // the arm moves while the activation grows, as in the paper's dynamic relaxation.
-  bool free_ramp = true;
   // Linear-along-the-muscle predictor of each hinge move (off: it stretches the stiff tendons and
   // made the first iterate worse on the stand-in arm).
   bool predictor = false;
