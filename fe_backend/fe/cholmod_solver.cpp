@@ -203,7 +203,7 @@ std::string CholmodSolver::ordering() const {
   }
 }
 
-bool CholmodSolver::factorize(const UpperMatrix& M) {
+bool CholmodSolver::begin_factorization(const UpperMatrix& M) {
   Impl& s = *impl_;
   s.wrap(M);
   ++factorizations_;
@@ -217,6 +217,12 @@ bool CholmodSolver::factorize(const UpperMatrix& M) {
       return false;
     }
   }
+  return true;
+}
+
+bool CholmodSolver::factorize(const UpperMatrix& M) {
+  if (!begin_factorization(M)) return false;
+  Impl& s = *impl_;
   double* values = const_cast<double*>(M.values.data());
   const bool skipped = s.skip_plain > 0;
   if (skipped) {
@@ -291,19 +297,8 @@ bool CholmodSolver::factor_smallest_shift(const UpperMatrix& M, double sigma0) {
 }
 
 bool CholmodSolver::factorize_shifted(const UpperMatrix& M, double min_shift) {
+  if (!begin_factorization(M)) return false;
   Impl& s = *impl_;
-  s.wrap(M);
-  ++factorizations_;
-  last_fallback_ = false;
-  last_shift_ = 0.0;
-  message_.clear();
-  if (!s.L) {
-    s.L = cholmod_analyze(s.A, &s.common);
-    if (!s.L) {
-      message_ = "CHOLMOD analysis failed (status " + std::to_string(s.common.status) + ")";
-      return false;
-    }
-  }
   double* values = const_cast<double*>(M.values.data());
   const bool ok = factor_smallest_shift(M, std::max(min_shift, 1e-12));
   s.A->x = values;

@@ -73,6 +73,8 @@ class CholmodSolver {
   int damped_steps_ = 0;
   std::string message_;
 
+  // Points CHOLMOD at A, resets the per-factorization state and analyses a new pattern.
+  bool begin_factorization(const UpperMatrix& M);
   // Factors A + σ diag|A| for the smallest σ = σ_0 10^k ≤ max_shift that is positive definite.
   bool factor_smallest_shift(const UpperMatrix& M, double sigma0);
 };

@@ -462,8 +462,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
         if (assembler.residual(guess, loads, R_guess)) z = guess;   // else: not extrapolated
         ctx.assembly_seconds += seconds_since(t0);
       }
-      IncrementRecord record;
-      record.load_fraction = next;
+      IncrementRecord record;   // the successful attempt, or the last failed one
       ResidualDetails details;
       const Eigen::VectorXd z_start = z;
       // Attempts in order: Newton with the configured globalization, Newton with the other one,
