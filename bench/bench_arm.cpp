@@ -1,9 +1,10 @@
-// bench_arm [coarse|medium|fine ...] [--prestretch an=..,...] [--pieces N] [--held] [--verbose]
+// bench_arm [coarse|medium|fine ...] [--prestretch an=..,...] [--pieces N] [--held] [--reuse] [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
 // solves, peak RSS. Goals (issue 4): coarse <= 5 s on one core, medium <= 60 s, fine <= 1 h.
 // --pieces N: activation changes in N pieces (ProtocolOptions::activation_pieces); --held: no
-// free-hinge ramp first (ProtocolOptions::free_ramp = false).
+// free-hinge ramp first (ProtocolOptions::free_ramp = false); --reuse: factorizations reused as
+// MINRES preconditioners (SolverOptions::reuse_factorization).
 #include <sys/resource.h>
 
 #include <chrono>
@@ -20,7 +21,7 @@ using namespace prestretch;
 int main(int argc, char** argv) {
   std::vector<std::string> levels;
   std::string pre = "an=0.41137,bi=0.1574,ba=0.35413,br=0.19412,tr=0.4252";
-  bool verbose = false, free_ramp = true;
+  bool verbose = false, free_ramp = true, reuse = false;
   int pieces = arm::ProtocolOptions{}.activation_pieces;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -28,6 +29,7 @@ int main(int argc, char** argv) {
     else if (a == "--verbose") verbose = true;
     else if (a == "--pieces" && i + 1 < argc) pieces = std::atoi(argv[++i]);
     else if (a == "--held") free_ramp = false;
+    else if (a == "--reuse") reuse = true;
     else levels.push_back(a);
   }
   if (levels.empty()) levels = {"coarse"};
@@ -43,6 +45,7 @@ int main(int argc, char** argv) {
       po.solver.verbose = verbose;   // one line per increment on stderr
       po.activation_pieces = pieces;
       po.free_ramp = free_ramp;
+      po.solver.reuse_factorization = reuse;
       const arm::ProtocolSummary s = arm::run_protocol(model, p, po);
       int newton = 0, solves = 0;
       for (const auto& st : s.steps) {

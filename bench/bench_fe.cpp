@@ -5,6 +5,8 @@
 //   bench_fe                  5k, 50k and 200k tets
 //   bench_fe 5000 50000       chosen target tet counts
 //   bench_fe --isotonic ...   the insertion free (default: both tendon ends held, isometric)
+//   bench_fe --reuse ...      reuse factorizations as MINRES preconditioners
+//                             (SolverOptions::reuse_factorization)
 //   BENCH_FE_VERBOSE=1 bench_fe ...   also one line per increment on stderr
 // Isometric (both ends held): the wide belly pulls its narrow ends onto the descending limb of the
 // active force–length curve (λ_s up to 1.55 at 25k tets), where the fibre law loses stability
@@ -76,21 +78,26 @@ Problem spindle_problem(double refinement, bool isometric) {
 
 int main(int argc, char** argv) {
   std::vector<double> targets;
-  bool isometric = true;
+  bool isometric = true, reuse = false;
   for (int i = 1; i < argc; ++i) {
     if (std::string(argv[i]) == "--isotonic") {
       isometric = false;
       continue;
     }
+    if (std::string(argv[i]) == "--reuse") {
+      reuse = true;
+      continue;
+    }
     const double n = std::atof(argv[i]);
     if (!(n >= 100)) {
-      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100) or --isotonic\n", argv[i]);
+      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic or --reuse\n", argv[i]);
       return 2;
     }
     targets.push_back(n);
   }
   if (targets.empty()) targets = {5000, 50000, 200000};
-  std::printf("spindle, %s\n", isometric ? "isometric (both ends held)" : "isotonic (insertion free)");
+  std::printf("spindle, %s%s\n", isometric ? "isometric (both ends held)" : "isotonic (insertion free)",
+              reuse ? ", factorizations reused" : "");
   std::printf("%9s %7s %8s %10s %6s %6s %8s %9s %9s %9s %6s %8s %8s\n", "tets", "nodes", "eqs",
               "nnz(K)", "incr", "newton", "it/incr", "asm s/it", "fac s/it", "sol s/it", "asm%",
               "total s", "VmHWM MB");
@@ -104,6 +111,7 @@ int main(int argc, char** argv) {
     }
     SolverOptions options;
     options.growth_factor = 1.0;   // the ramp stays at its 10 increments
+    options.reuse_factorization = reuse;
     options.verbose = std::getenv("BENCH_FE_VERBOSE") != nullptr;   // one line per increment
     const auto t0 = std::chrono::steady_clock::now();
     const double cpu0 = cpu_seconds();
@@ -129,10 +137,11 @@ int main(int argc, char** argv) {
     if (!s.converged) std::printf("  %s\n", s.message.c_str());
     std::printf("  activation step: %d increments, %d Newton iterations, max |u| %.3f mm, %d of %d "
                 "factorizations were indefinite (shifted Cholesky, %ld MINRES iterations, %d damped steps), %d "
-                "increments needed pseudo-transient continuation; nnz(L) %.1f M; process CPU time "
+                "tangents solved with an older factor, %d increments needed pseudo-transient continuation; nnz(L) %.1f M; process CPU time "
                 "%.2f s (wall %.2f s)\n",
                 a.increments, a.newton_iterations, a.max_displacement, a.fallback_factorizations,
-                a.factorizations, a.minres_iterations, a.damped_steps, a.pseudo_transient_increments,
+                a.factorizations, a.minres_iterations, a.damped_steps, a.reused_factors,
+                a.pseudo_transient_increments,
                 s.factor_nonzeros / 1e6, cpu, total);
     std::fflush(stdout);
   }

@@ -161,3 +161,46 @@ TEST(FeLinearSolver, StalledMinresOnALargeSystemTakesTheShiftedStep) {
   // The shifted matrix is positive definite, so x is a descent direction: bᵀx > 0.
   EXPECT_GT(b.dot(x), 0.0);
 }
+
+TEST(FeLinearSolver, ReusedFactorPreconditionsTheNextTangent) {
+  // With reuse_factor the factor of A serves a nearby B through MINRES: B's solve must match the
+  // dense LU of B (not of A) with no new factorization. A far-away C (shift −2.9: a third of the
+  // spectrum negative) defeats the stale factor within a 10-iteration budget: it is factored
+  // after all, and solved to the same accuracy.
+  CholmodOptions options;
+  options.reuse_factor = true;
+  options.reuse_max_iterations = 10;
+  options.inexact_tolerance = 1e-12;   // C's own solve exact (LDLᵀ), as in the test above
+  CholmodSolver solver(options);
+  const Eigen::VectorXd b = random_vector(512, 6);
+  Eigen::VectorXd x(512);
+  const UpperMatrix A = grid_laplacian(8, 0.50);
+  ASSERT_TRUE(solver.factorize(A));
+  ASSERT_TRUE(solver.solve(b.data(), x.data()));
+  EXPECT_EQ(solver.factorizations(), 1);
+
+  const UpperMatrix B = grid_laplacian(8, 0.52);
+  ASSERT_TRUE(solver.factorize(B));
+  EXPECT_EQ(solver.factorizations(), 1);
+  EXPECT_EQ(solver.reused_factors(), 1);
+  ASSERT_TRUE(solver.solve(b.data(), x.data()));
+  EXPECT_LT(relative_error(B, x, b), 1e-8);
+  EXPECT_GT(solver.minres_iterations(), 0);
+  // The spectrum of A⁻¹B lies in [(λ+6.52)/(λ+6.5)] ⊂ [1, 1.03]: a few iterations suffice.
+  EXPECT_LE(solver.minres_iterations(), 8);
+
+  const UpperMatrix C = grid_laplacian(8, -2.9);   // (−3 makes it singular at m = 8)
+  ASSERT_TRUE(solver.factorize(C));
+  EXPECT_EQ(solver.reused_factors(), 2);
+  ASSERT_TRUE(solver.solve(b.data(), x.data()));
+  EXPECT_LT(relative_error(C, x, b), 1e-8);
+  EXPECT_EQ(solver.factorizations(), 2);   // C was factored inside the solve
+}
+
+TEST(FeLinearSolver, ReuseIsOffByDefault) {
+  CholmodSolver solver;
+  ASSERT_TRUE(solver.factorize(grid_laplacian(6, 0.50)));
+  ASSERT_TRUE(solver.factorize(grid_laplacian(6, 0.52)));
+  EXPECT_EQ(solver.factorizations(), 2);
+  EXPECT_EQ(solver.reused_factors(), 0);
+}

@@ -409,6 +409,40 @@ TEST(FeSolver, PseudoTransientReachesTheLoadSteppedEquilibrium) {
   EXPECT_LT(r.back(), 1e-3 * r[r.size() - 2]);
 }
 
+TEST(FeSolver, ReusedFactorizationsReachTheSameEquilibrium) {
+  // The 10-increment bent bar of the test above, solved with every tangent factored and with
+  // factors reused as MINRES preconditioners: the same equilibrium to 1e-8 of the largest
+  // displacement, fewer factorizations, and no more Newton iterations (the reused solves are
+  // converged linear solves, not approximations of the Newton step).
+  Problem p = hinged_bar_problem();
+  p.hinge.reset();
+  Traction t;
+  t.face_set = "xmax";
+  t.traction = Eigen::Vector3d(0.0, 0.001, 0.0);
+  p.tractions = {t};
+  LoadStep step;
+  step.traction_scale = 1.0;
+  step.fibre["solid"] = FibreLoad{0.1, 0.3};
+  step.increments = 10;
+  p.steps = {step};
+  SolverOptions options;
+  options.residual_tolerance = 1e-11;
+  options.growth_factor = 1.0;
+  State fresh_state, reused_state;
+  const SolveSummary fresh = solve(p, options, &fresh_state);
+  options.reuse_factorization = true;
+  const SolveSummary reused = solve(p, options, &reused_state);
+  ASSERT_TRUE(fresh.converged) << fresh.report();
+  ASSERT_TRUE(reused.converged) << reused.report();
+  const StepSummary &f = fresh.steps[0], &r = reused.steps[0];
+  EXPECT_EQ(f.reused_factors, 0);
+  EXPECT_GT(r.reused_factors, 0);
+  EXPECT_LT(r.factorizations, f.factorizations);
+  EXPECT_LE(r.newton_iterations, f.newton_iterations);
+  const double u_max = fresh_state.displacement.cwiseAbs().maxCoeff();
+  EXPECT_LT((reused_state.displacement - fresh_state.displacement).cwiseAbs().maxCoeff(), 1e-8 * u_max);
+}
+
 TEST(FeSolver, AbsurdLoadEndsWithFailureReport) {
   Problem p;
   p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(10, 2, 2), 4, 1, 1);

@@ -39,6 +39,7 @@ prestretch = 0.01
 
 [solver]
 residual_tolerance = 1e-9
+reuse_factorization = true
 )";
 
 std::string error_of(const std::string& text) {
@@ -68,6 +69,7 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   EXPECT_EQ(f.problem.steps[0].increments, 2);
   EXPECT_DOUBLE_EQ(f.problem.steps[0].fibre.at("solid").prestretch, 0.01);
   EXPECT_DOUBLE_EQ(f.options.residual_tolerance, 1e-9);
+  EXPECT_TRUE(f.options.reuse_factorization);
   const SolveSummary s = solve(f.problem, f.options);
   ASSERT_TRUE(s.converged) << s.report();
   // Total reaction balances the applied traction: 0.01 MPa on 2 x 2 mm².

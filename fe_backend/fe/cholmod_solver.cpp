@@ -4,6 +4,7 @@
 
 #include <Eigen/SparseLU>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <vector>
@@ -31,7 +32,13 @@ struct CholmodSolver::Impl {
   // and, while a shifted factor stands in for K, the values of K for MINRES.
   UpperMatrix K;
   std::vector<double> shifted;       // K + σ diag|K|
-  enum class Active { none, llt, shifted, ldlt, lu } active = Active::none;
+  // stale: K is solved by MINRES preconditioned with the factor of an earlier matrix.
+  enum class Active { none, llt, shifted, stale, ldlt, lu } active = Active::none;
+  int age = 0;              // tangents the current factor has served after its own
+  bool reusable = false;    // the current factor may precondition the next tangent
+  double factor_seconds = 0.0;           // of the current factor
+  int own_iterations = 0;                // MINRES iterations it took on its own tangent
+  double seconds_per_iteration = 0.0;    // of MINRES, last measured
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
   int n = 0;
   double shift_hint = 0.0;           // σ to try first at the next indefinite tangent
@@ -221,6 +228,28 @@ bool CholmodSolver::begin_factorization(const UpperMatrix& M) {
 }
 
 bool CholmodSolver::factorize(const UpperMatrix& M) {
+  Impl& s = *impl_;
+  const bool same_pattern = s.A && s.n == M.n && s.K.col_ptr == M.col_ptr && s.K.row_idx == M.row_idx;
+  if (options_.reuse_factor && s.reusable && same_pattern && s.age < options_.reuse_max_age) {
+    s.K.values = M.values;
+    s.active = Impl::Active::stale;
+    ++s.age;
+    ++reused_;
+    last_fallback_ = false;
+    message_.clear();
+    return true;
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  const bool ok = factorize_now(M);
+  s.factor_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  factorization_seconds_ += s.factor_seconds;
+  s.age = 0;
+  s.own_iterations = 0;
+  s.reusable = ok && (s.active == Impl::Active::llt || s.active == Impl::Active::shifted);
+  return ok;
+}
+
+bool CholmodSolver::factorize_now(const UpperMatrix& M) {
   if (!begin_factorization(M)) return false;
   Impl& s = *impl_;
   double* values = const_cast<double*>(M.values.data());
@@ -297,11 +326,14 @@ bool CholmodSolver::factor_smallest_shift(const UpperMatrix& M, double sigma0) {
 }
 
 bool CholmodSolver::factorize_shifted(const UpperMatrix& M, double min_shift) {
-  if (!begin_factorization(M)) return false;
+  const auto t0 = std::chrono::steady_clock::now();
   Impl& s = *impl_;
+  s.reusable = false;
+  if (!begin_factorization(M)) return false;
   double* values = const_cast<double*>(M.values.data());
   const bool ok = factor_smallest_shift(M, std::max(min_shift, 1e-12));
   s.A->x = values;
+  factorization_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (!ok) {
     s.active = Impl::Active::none;
     message_ = "no shift up to " + std::to_string(options_.max_shift) +
@@ -316,6 +348,17 @@ bool CholmodSolver::factorize_shifted(const UpperMatrix& M, double min_shift) {
   return true;
 }
 
+int CholmodSolver::timed_minres(const double* b, double* x, double tolerance, int max_iterations,
+                                double* relative_residual) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const int iterations = impl_->minres(b, x, tolerance, max_iterations, relative_residual);
+  if (iterations > 0)
+    impl_->seconds_per_iteration =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / iterations;
+  minres_iterations_ += iterations;
+  return iterations;
+}
+
 bool CholmodSolver::solve(const double* b, double* x) {
   Impl& s = *impl_;
   switch (s.active) {
@@ -327,10 +370,29 @@ bool CholmodSolver::solve(const double* b, double* x) {
     }
     case Impl::Active::llt: return s.factor_solve(s.L, &s.common, b, x);
     case Impl::Active::ldlt: return s.factor_solve(s.LDL, &s.ldl_common, b, x);
+    case Impl::Active::stale: {
+      // Worth running while cheaper than factoring this tangent and solving with the new factor.
+      const double factor_iterations =
+          s.seconds_per_iteration > 0.0 ? s.factor_seconds / s.seconds_per_iteration : 10.0;
+      const int budget = std::min(options_.reuse_max_iterations,
+                                  s.own_iterations + static_cast<int>(factor_iterations));
+      double residual = 1.0;
+      const int iterations = timed_minres(b, x, options_.reuse_tolerance, budget, &residual);
+      if (residual <= options_.reuse_tolerance) {
+        if (iterations > s.own_iterations + 0.5 * factor_iterations) s.reusable = false;
+        return true;
+      }
+      // The old factor no longer fits: factor this tangent (K is held in s.K) and solve again.
+      s.reusable = false;
+      const UpperMatrix tangent = s.K;
+      const bool factored = factorize(tangent);
+      s.A->x = s.K.values.data();   // not the local copy
+      return factored && solve(b, x);
+    }
     case Impl::Active::shifted: {
       double residual = 1.0;
-      minres_iterations_ +=
-          s.minres(b, x, options_.minres_tolerance, options_.minres_max_iterations, &residual);
+      s.own_iterations =
+          timed_minres(b, x, options_.minres_tolerance, options_.minres_max_iterations, &residual);
       // Far from equilibrium a strongly indefinite tangent needs a large shift and MINRES would
       // take hundreds of iterations; an approximate step whose linear residual is a fraction of
       // ‖b‖ is an inexact Newton step (Dembo, Eisenstat & Steihaug 1982) and is taken as it is.

@@ -13,6 +13,13 @@
 // residual is below `inexact_tolerance` is taken as an inexact Newton step. Otherwise a
 // simplicial LDLᵀ of CHOLMOD and then Eigen's SparseLU are the last resorts (an order of magnitude
 // slower than the supernodal factorization at 50k tets: no dense kernels).
+//
+// Factor reuse: consecutive Newton tangents differ little, so the factor of one is a good
+// preconditioner for the next. With `reuse_factor`, factorize() may keep the last factor and
+// solve() runs MINRES on the new tangent with it; when that does not reach `reuse_tolerance`
+// within `reuse_max_iterations`, the tangent is factored after all and solved as usual. One
+// MINRES iteration costs a pair of triangular solves (0.05 s with the 25.7 M factor at 45k tets),
+// a factorization 0.8 s or more, so a reuse pays off while MINRES needs fewer than about ten.
 #include <memory>
 #include <string>
 
@@ -32,6 +39,15 @@ struct CholmodOptions {
   // damped step along a descent direction of the potential energy (the matrix is positive
   // definite) that the pseudo-transient continuation of the nonlinear solver builds on.
   int ldlt_max_equations = 10000;
+  // Factor reuse (above). A reused MINRES may run as long as it is cheaper than a new factor:
+  // the iterations the factor needed on its own tangent plus (last factorization time) / (time
+  // per MINRES iteration), measured as the solver runs, at most reuse_max_iterations. When it
+  // needed more than half of that extra budget the next tangent is factored. A factor serves at
+  // most reuse_max_age tangents after its own.
+  bool reuse_factor = false;
+  double reuse_tolerance = 1e-9;
+  int reuse_max_iterations = 60;
+  int reuse_max_age = 4;
 };
 
 class CholmodSolver {
@@ -42,7 +58,8 @@ class CholmodSolver {
   CholmodSolver& operator=(const CholmodSolver&) = delete;
 
   // Factorizes A (upper triangle). The first call analyses the pattern; later calls with the same
-  // pattern reuse the analysis. Returns false (with message()) when every method failed.
+  // pattern reuse the analysis. Returns false (with message()) when every method failed. With
+  // reuse_factor it may only take A's values and keep the last factor (reused_factors()).
   bool factorize(const UpperMatrix& A);
   // Factorizes A + σ diag|A| for the smallest σ of the decade sequence σ_min, 10 σ_min, ... that
   // makes it positive definite, and solves with that matrix itself (no MINRES): the linear
@@ -52,7 +69,9 @@ class CholmodSolver {
   // x = A⁻¹ b with the last factorization (the shifted matrix after factorize_shifted).
   bool solve(const double* b, double* x);
 
-  int factorizations() const { return factorizations_; }
+  int factorizations() const { return factorizations_; }   // numeric factorizations done
+  int reused_factors() const { return reused_; }           // tangents solved with an older factor
+  double factorization_seconds() const { return factorization_seconds_; }
   int fallbacks() const { return fallbacks_; }       // factorizations that were not a plain LLᵀ
   bool last_was_fallback() const { return last_fallback_; }
   double last_shift() const { return last_shift_; }  // σ of the last factorization (0: none)
@@ -66,13 +85,18 @@ class CholmodSolver {
   struct Impl;
   std::unique_ptr<Impl> impl_;
   CholmodOptions options_;
-  int factorizations_ = 0, fallbacks_ = 0;
+  int factorizations_ = 0, fallbacks_ = 0, reused_ = 0;
+  double factorization_seconds_ = 0.0;
   bool last_fallback_ = false;
   double last_shift_ = 0.0;
   long minres_iterations_ = 0;
   int damped_steps_ = 0;
   std::string message_;
 
+  bool factorize_now(const UpperMatrix& M);
+  // MINRES with the current factor as preconditioner; counts and times its iterations.
+  int timed_minres(const double* b, double* x, double tolerance, int max_iterations,
+                   double* relative_residual);
   // Points CHOLMOD at A, resets the per-factorization state and analyses a new pattern.
   bool begin_factorization(const UpperMatrix& M);
   // Factors A + σ diag|A| for the smallest σ = σ_0 10^k ≤ max_shift that is positive definite.

@@ -337,7 +337,7 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
                      "min_increment", "max_increment", "growth_factor", "cutback_factor",
                      "line_search", "extrapolate", "verbose", "stagnation_iterations",
                      "pseudo_transient", "pseudo_transient_shift", "pseudo_transient_iterations",
-                     "pseudo_transient_sticky"},
+                     "pseudo_transient_sticky", "reuse_factorization"},
                  "[solver]");
     SolverOptions& o = out.options;
     if (t.get("residual_tolerance")) o.residual_tolerance = r.positive(t, "residual_tolerance", "[solver]");
@@ -359,6 +359,7 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     o.pseudo_transient = r.boolean(t, "pseudo_transient", o.pseudo_transient, "[solver]");
     o.pseudo_transient_sticky =
         r.boolean(t, "pseudo_transient_sticky", o.pseudo_transient_sticky, "[solver]");
+    o.reuse_factorization = r.boolean(t, "reuse_factorization", o.reuse_factorization, "[solver]");
     if (t.get("pseudo_transient_shift"))
       o.pseudo_transient_shift = r.positive(t, "pseudo_transient_shift", "[solver]");
     o.pseudo_transient_iterations =

@@ -34,7 +34,7 @@ struct NewtonContext {
   UpperMatrix K;
   CholmodSolver* linear = nullptr;
   double assembly_seconds = 0.0, factorization_seconds = 0.0, solve_seconds = 0.0;
-  int factorizations = 0, fallbacks = 0;
+  int factorizations = 0, fallbacks = 0, reused_factors = 0;
   long minres_iterations = 0;           // Krylov iterations of shifted-preconditioned solves
   int damped_steps = 0;                 // stalled MINRES solves replaced by the shifted step
   std::vector<double> residual_norms;   // ||R||_inf at the start of each Newton iteration
@@ -113,7 +113,9 @@ SUNLinearSolver_Type ls_type(SUNLinearSolver) { return SUNLINEARSOLVER_DIRECT; }
 SUNLinearSolver_ID ls_id(SUNLinearSolver) { return SUNLINEARSOLVER_CUSTOM; }
 int ls_setup(SUNLinearSolver S, SUNMatrix) {
   auto* ctx = static_cast<NewtonContext*>(S->content);
-  const auto t0 = Clock::now();
+  CholmodSolver& linear = *ctx->linear;
+  const double f0 = linear.factorization_seconds();
+  const int n0 = linear.factorizations(), r0 = linear.reused_factors();
   bool ok;
   if (ctx->pseudo_shift > 0.0) {
     // Switched evolution relaxation on the smallest residual so far: the pseudo time step grows
@@ -121,28 +123,38 @@ int ls_setup(SUNLinearSolver S, SUNMatrix) {
     // incompressible tissue makes every other residual large, see SolverOptions::line_search).
     const std::vector<double>& r = ctx->residual_norms;
     const double ratio = *std::min_element(r.begin(), r.end()) / std::max(r.front(), 1e-300);
-    ok = ctx->linear->factorize_shifted(ctx->K, ctx->pseudo_shift * ratio);
+    ok = linear.factorize_shifted(ctx->K, ctx->pseudo_shift * ratio);
   } else {
-    ok = ctx->linear->factorize(ctx->K);
+    ok = linear.factorize(ctx->K);
   }
-  ctx->factorization_seconds += seconds_since(t0);
-  ++ctx->factorizations;
-  if (ctx->linear->last_was_fallback()) ++ctx->fallbacks;
+  ctx->factorization_seconds += linear.factorization_seconds() - f0;
+  ctx->factorizations += linear.factorizations() - n0;
+  ctx->reused_factors += linear.reused_factors() - r0;
+  if (linear.last_was_fallback()) ++ctx->fallbacks;
   if (!ok) {
-    ctx->error = ctx->linear->message();
+    ctx->error = linear.message();
     return SUNLS_PACKAGE_FAIL_REC;
   }
   return SUNLS_SUCCESS;
 }
 int ls_solve(SUNLinearSolver S, SUNMatrix, N_Vector x, N_Vector b, realtype) {
   auto* ctx = static_cast<NewtonContext*>(S->content);
+  CholmodSolver& linear = *ctx->linear;
   const auto t0 = Clock::now();
-  const long minres0 = ctx->linear->minres_iterations();
-  const int damped0 = ctx->linear->damped_steps();
-  const bool ok = ctx->linear->solve(N_VGetArrayPointer_Serial(b), N_VGetArrayPointer_Serial(x));
-  ctx->solve_seconds += seconds_since(t0);
-  ctx->minres_iterations += ctx->linear->minres_iterations() - minres0;
-  ctx->damped_steps += ctx->linear->damped_steps() - damped0;
+  const double f0 = linear.factorization_seconds();
+  const int n0 = linear.factorizations();
+  const long minres0 = linear.minres_iterations();
+  const int damped0 = linear.damped_steps();
+  const bool ok = linear.solve(N_VGetArrayPointer_Serial(b), N_VGetArrayPointer_Serial(x));
+  // A reused factor that no longer fits is replaced inside the solve: count that factorization
+  // as one.
+  const double refactor_seconds = linear.factorization_seconds() - f0;
+  ctx->factorization_seconds += refactor_seconds;
+  ctx->factorizations += linear.factorizations() - n0;
+  if (linear.factorizations() > n0 && linear.last_was_fallback()) ++ctx->fallbacks;
+  ctx->solve_seconds += seconds_since(t0) - refactor_seconds;
+  ctx->minres_iterations += linear.minres_iterations() - minres0;
+  ctx->damped_steps += linear.damped_steps() - damped0;
   return ok ? SUNLS_SUCCESS : SUNLS_PACKAGE_FAIL_REC;
 }
 int ls_free(SUNLinearSolver S) {
@@ -320,6 +332,7 @@ nlohmann::json StepSummary::to_json() const {
   j["newton_iterations"] = newton_iterations;
   j["factorizations"] = factorizations;
   j["fallback_factorizations"] = fallback_factorizations;
+  j["reused_factors"] = reused_factors;
   j["minres_iterations"] = minres_iterations;
   j["pseudo_transient_increments"] = pseudo_transient_increments;
   j["damped_steps"] = damped_steps;
@@ -405,7 +418,9 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
   summary.matrix_nonzeros = assembler.pattern().nonzeros();
   summary.converged = true;
 
-  CholmodSolver linear;
+  CholmodOptions linear_options;
+  linear_options.reuse_factor = options.reuse_factorization;
+  CholmodSolver linear(linear_options);
   NewtonSolver newton(assembler, linear, options);
   NewtonContext& ctx = newton.context();
 
@@ -416,7 +431,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
     const auto t_step = Clock::now();
     const double a0 = ctx.assembly_seconds, f0 = ctx.factorization_seconds,
                  s0 = ctx.solve_seconds;
-    const int nf0 = ctx.factorizations, fb0 = ctx.fallbacks;
+    const int nf0 = ctx.factorizations, fb0 = ctx.fallbacks, rf0 = ctx.reused_factors;
     const long mr0 = ctx.minres_iterations;
     const int ds0 = ctx.damped_steps;
 
@@ -562,6 +577,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
     out.factorization_seconds = ctx.factorization_seconds - f0;
     out.solve_seconds = ctx.solve_seconds - s0;
     out.factorizations = ctx.factorizations - nf0;
+    out.reused_factors = ctx.reused_factors - rf0;
     out.fallback_factorizations = ctx.fallbacks - fb0;
     out.minres_iterations = ctx.minres_iterations - mr0;
     out.damped_steps = ctx.damped_steps - ds0;

@@ -60,6 +60,9 @@ struct SolverOptions {
   // After an increment that needed it, the step's later increments try it first. Off by default:
   // on the coarse arm it made one design point slower (112.6 s against 100.8 s, docs/fe.md §4).
   bool pseudo_transient_sticky = false;
+  // Solve a Newton tangent by MINRES preconditioned with the previous tangent's factor while that
+  // converges in a few iterations, instead of factoring every tangent (CholmodOptions).
+  bool reuse_factorization = false;
   // Adaptive increments, as fractions of a step.
   double min_increment = 1e-4;
   double max_increment = 1.0;
@@ -88,6 +91,7 @@ struct StepSummary {
   int newton_iterations = 0;
   int factorizations = 0;
   int fallback_factorizations = 0;     // tangent not positive definite (shifted Cholesky)
+  int reused_factors = 0;              // tangents solved by MINRES with an older factor
   long minres_iterations = 0;          // MINRES iterations those indefinite tangents took
   int pseudo_transient_increments = 0; // increments solved by pseudo-transient continuation
   int damped_steps = 0;                // stalled MINRES solves replaced by the shifted step
