@@ -88,7 +88,8 @@ void UpperMatrix::multiply(const double* x, double* y) const {
     }
 }
 
-Assembler::Assembler(const Problem& problem) : problem_(problem) {
+Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displacement)
+    : problem_(problem) {
   validate(problem);
   const Mesh& mesh = problem.mesh;
   const int nn = mesh.num_nodes(), ne = mesh.num_tets();
@@ -158,6 +159,15 @@ Assembler::Assembler(const Problem& problem) : problem_(problem) {
     if (q == 0) q = num_equations_++;
   if (problem.hinge) theta_equation_ = num_equations_++;
 
+  // Surface-contact candidates where the solve starts: each couples a slave node to the three
+  // nodes of a master triangle.
+  {
+    Eigen::Matrix3Xd x = mesh.nodes;
+    if (start_displacement && start_displacement->cols() == nn) x += *start_displacement;
+    for (const SurfaceContact& c : problem.surface_contacts)
+      surface_contacts_.emplace_back(mesh, c, x, carried_);
+  }
+
   // Node-level 2-ring adjacency (the stencil of the averaged nodal volume term): b and c couple
   // when some node a has both in its 1-ring.
   std::vector<int> ring_ptr(nn + 1, 0), ring;
@@ -205,6 +215,23 @@ Assembler::Assembler(const Problem& problem) : problem_(problem) {
         }
     }
   }
+  auto couple = [&](int a, int b) {   // rows of a into the columns of b (upper triangle)
+    for (int cb = 0; cb < 3; ++cb) {
+      const int j = equation_[3 * b + cb];
+      if (j < 0) continue;
+      for (int ca = 0; ca < 3; ++ca) {
+        const int i = equation_[3 * a + ca];
+        if (i >= 0 && i <= j) columns[j].push_back(i);
+      }
+    }
+  };
+  for (const SurfaceContactSearch& search : surface_contacts_)
+    for (std::size_t s = 0; s < search.slaves().size(); ++s)
+      for (int q = search.candidate_ptr()[s]; q < search.candidate_ptr()[s + 1]; ++q)
+        for (int a : search.faces()[search.candidates()[q]]) {
+          couple(search.slaves()[s], a);
+          couple(a, search.slaves()[s]);
+        }
   if (theta_equation_ >= 0) {
     auto& col = columns[theta_equation_];
     for (int b = 0; b < nn; ++b)
@@ -471,6 +498,12 @@ bool Assembler::residual(const Eigen::VectorXd& z, const LoadValues& loads, Eige
       interaction_moment += t.dtheta;
     }
   }
+  // Deformable-body contact: ∂E/∂x = −k d m at the slave node, k d ξ_i m at the triangle's nodes.
+  for (const SurfaceContactTerm& t : surface_terms(x)) {
+    const Eigen::Vector3d f = t.stiffness * t.depth * t.outward;
+    r.col(t.node) -= f;
+    for (int i = 0; i < 3; ++i) r.col(t.face[i]) += t.xi[i] * f;
+  }
   for (int a = 0; a < mesh.num_nodes(); ++a)
     for (int c = 0; c < 3; ++c) {
       const int q = equation_[3 * a + c];
@@ -499,6 +532,12 @@ bool Assembler::residual(const Eigen::VectorXd& z, const LoadValues& loads, Eige
     details->external_force_norm = fmax;
   }
   return true;
+}
+
+std::vector<SurfaceContactTerm> Assembler::surface_terms(const Eigen::Matrix3Xd& x) const {
+  std::vector<SurfaceContactTerm> terms;
+  for (const SurfaceContactSearch& search : surface_contacts_) search.active_terms(x, terms);
+  return terms;
 }
 
 double Assembler::stop_moment(double theta) const {
@@ -536,6 +575,14 @@ bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, Upper
       }
       K.values[K.find(theta_equation_, theta_equation_)] += t.dthetadtheta;
     }
+  }
+  // Deformable-body contact, Gauss–Newton: k c_a c_b m mᵀ with c = (−1, ξ_1, ξ_2, ξ_3).
+  for (const SurfaceContactTerm& t : surface_terms(x)) {
+    const std::array<int, 4> nodes{t.node, t.face[0], t.face[1], t.face[2]};
+    const std::array<double, 4> c{-1.0, t.xi[0], t.xi[1], t.xi[2]};
+    const Eigen::Matrix3d mm = t.stiffness * t.outward * t.outward.transpose();
+    for (int a = 0; a < 4; ++a)
+      for (int b = 0; b < 4; ++b) add_block(nodes[a], nodes[b], c[a] * c[b] * mm, x, K);
   }
   if (theta_equation_ >= 0) {
     const int tt = K.find(theta_equation_, theta_equation_);

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "fe_backend/fe/problem.hpp"
+#include "fe_backend/fe/surface_contact.hpp"
 
 namespace prestretch::fe {
 
@@ -41,7 +42,9 @@ struct ResidualDetails {
 
 class Assembler {
  public:
-  explicit Assembler(const Problem& problem);   // validates the problem, builds the pattern
+  // Validates the problem and builds the pattern, including the surface-contact candidates found
+  // at the reference positions plus `start_displacement` (where the solve starts) if given.
+  explicit Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displacement = nullptr);
 
   int num_equations() const { return num_equations_; }
   int theta_equation() const { return theta_equation_; }   // -1 without a hinge
@@ -95,7 +98,11 @@ class Assembler {
   std::vector<double> node_k_;         // volume-weighted bulk modulus per node
   std::vector<int> node_tet_ptr_, node_tets_;   // tets around each node
   Eigen::Vector3d axis_n_ = Eigen::Vector3d::UnitZ(), axis_c_ = Eigen::Vector3d::Zero();
+  std::vector<SurfaceContactSearch> surface_contacts_;   // one per Problem::surface_contacts
   UpperMatrix pattern_;
+
+  // Active surface-contact terms at positions x (surface_contact.hpp).
+  std::vector<SurfaceContactTerm> surface_terms(const Eigen::Matrix3Xd& x) const;
 };
 
 // Rodrigues rotation R(θ) about the unit axis n.

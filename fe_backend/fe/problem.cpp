@@ -82,6 +82,21 @@ void validate(const Problem& problem) {
         !std::isfinite(s.rest_length))
       throw std::invalid_argument(where + ": stiffness must be >= 0 and the anchor finite");
   }
+  for (const SurfaceContact& c : problem.surface_contacts) {
+    const std::string where = "surface contact '" + c.name + "'";
+    try {
+      mesh.node_set(c.node_set);
+      for (const std::string& r : c.master_regions) mesh.region(r);
+    } catch (const std::exception& e) {
+      throw std::invalid_argument(where + ": " + e.what());
+    }
+    if (c.master_regions.empty()) throw std::invalid_argument(where + ": no master regions");
+    if (!(c.stiffness >= 0.0) || !std::isfinite(c.stiffness))
+      throw std::invalid_argument(where + ": stiffness must be >= 0");
+    if (!(c.search_radius > 0.0) || !std::isfinite(c.search_radius) || !(c.max_depth > 0.0) ||
+        !std::isfinite(c.max_depth))
+      throw std::invalid_argument(where + ": search_radius and max_depth must be > 0");
+  }
   if (problem.steps.empty()) throw std::invalid_argument("problem has no load steps");
   for (std::size_t s = 0; s < problem.steps.size(); ++s) {
     const LoadStep& step = problem.steps[s];

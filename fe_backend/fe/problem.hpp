@@ -89,6 +89,20 @@ struct AnchorSpring {
   double rest_length = -1.0;           // mm
 };
 
+// Frictionless penalty contact of the nodes of `node_set` with the outer boundary of the tets of
+// `master_regions` (a deformable body, e.g. one muscle; fe/surface_contact.hpp): energy ½ k d²
+// per node at depth d inside. Pairs (node, boundary triangle) closer than search_radius where a
+// solve starts are its candidates; depths above max_depth are taken for the far side of a thin
+// body and ignored. Nodes of the master body itself and nodes carried by the hinge take no part.
+struct SurfaceContact {
+  std::string name;
+  std::string node_set;                    // slave candidates
+  std::vector<std::string> master_regions;
+  double stiffness = 0.0;                  // penalty k, N/mm per node
+  double search_radius = 5.0;              // mm
+  double max_depth = 3.0;                  // mm
+};
+
 enum class HingeMode { moment, angle };
 
 // Every quantity a load step ramps. A State carries the values reached so far.
@@ -125,6 +139,7 @@ struct Problem {
   std::optional<RigidHinge> hinge;
   std::vector<ContactCapsule> contacts;          // rigid-capsule penalty contact (fe/contact.hpp)
   std::vector<AnchorSpring> springs;             // node-to-rigid-anchor springs (fe/contact.hpp)
+  std::vector<SurfaceContact> surface_contacts;  // deformable-body contact (fe/surface_contact.hpp)
   std::vector<LoadStep> steps;
 };
 

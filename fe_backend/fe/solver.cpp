@@ -397,7 +397,10 @@ std::string SolveSummary::report() const {
 
 SolveSummary solve(const Problem& problem, const SolverOptions& options, State* state_in) {
   const auto t_start = Clock::now();
-  const Assembler assembler(problem);   // validates
+  // Validates; surface-contact candidates from where the solve starts.
+  const bool resumes = state_in && state_in->initialized &&
+                       state_in->displacement.cols() == problem.mesh.num_nodes();
+  const Assembler assembler(problem, resumes ? &state_in->displacement : nullptr);
   const Mesh& mesh = problem.mesh;
   State local;
   State& state = state_in ? *state_in : local;
