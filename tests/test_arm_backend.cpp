@@ -24,7 +24,8 @@ std::string error_of(const std::string& spec) {
 
 TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
   const ArmBackendOptions o =
-      parse_arm_backend_options("medium,rtol=1e-7,atol=0.05,pieces=4,increments=6,contact_k=250,no-bands");
+      parse_arm_backend_options(
+          "medium,rtol=1e-7,atol=0.05,pieces=4,increments=6,contact_k=250,no-bands,no-muscle-contact");
   EXPECT_EQ(o.level, MeshLevel::medium);
   EXPECT_DOUBLE_EQ(o.protocol.solver.residual_tolerance, 1e-7);
   EXPECT_DOUBLE_EQ(o.protocol.solver.absolute_residual_tolerance, 0.05);
@@ -32,6 +33,7 @@ TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
   EXPECT_EQ(o.protocol.increments, 6);
   EXPECT_DOUBLE_EQ(o.protocol.contact_stiffness, 250.0);
   EXPECT_FALSE(o.protocol.bands);
+  EXPECT_FALSE(o.protocol.muscle_contact);
   EXPECT_TRUE(o.protocol.contact);
 }
 

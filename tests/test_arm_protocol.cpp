@@ -5,6 +5,8 @@
 // protocol's bookkeeping (eqs. 11-12), the band springs, and bad input before any solve.
 #include <gtest/gtest.h>
 
+#include <set>
+
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -202,6 +204,26 @@ TEST(ArmProtocol, BandSpringsFollowEAOverL) {
   }
   EXPECT_EQ(bands, o.band_nodes);
   EXPECT_EQ(p.contacts.size(), 2u);
+}
+
+TEST(ArmProtocol, EveryMusclePairGetsSurfaceContact) {
+  // Two muscles: each one's free surface nodes against the other's boundary, none tied to a bone.
+  ProtocolOptions o;
+  const fe::Problem p = arm_problem(standin(), o);
+  ASSERT_EQ(p.surface_contacts.size(), 2u);
+  const ArmModel& m = standin();
+  std::set<int> tied;
+  for (const std::string& set : {m.humerus_set, m.forearm_set})
+    for (int a : p.mesh.node_set(set)) tied.insert(a);
+  for (const fe::SurfaceContact& c : p.surface_contacts) {
+    EXPECT_EQ(c.master_regions.size(), 5u) << c.name;
+    EXPECT_DOUBLE_EQ(c.stiffness, o.contact_stiffness);
+    const std::vector<int>& slaves = p.mesh.node_set(c.node_set);
+    EXPECT_FALSE(slaves.empty()) << c.name;
+    for (int a : slaves) EXPECT_EQ(tied.count(a), 0u) << c.name << " node " << a;
+  }
+  o.muscle_contact = false;
+  EXPECT_TRUE(arm_problem(standin(), o).surface_contacts.empty());
 }
 
 TEST(ArmScenarios, Table7HasThePublishedRowsAndFilesAreChecked) {

@@ -40,6 +40,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
     if (eq == std::string::npos) {
       if (key == "no-contact") o.protocol.contact = false;
       else if (key == "no-bands") o.protocol.bands = false;
+      else if (key == "no-muscle-contact") o.protocol.muscle_contact = false;
       else o.level = parse_mesh_level(key);   // throws listing coarse|medium|fine
     } else if (key == "mesh") {
       o.mesh_file = value;
@@ -61,7 +62,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
     } else {
       throw std::invalid_argument("arm backend: unknown option '" + item +
                                   "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, pieces=, increments=, contact_k=, "
-                                  "no-contact, no-bands)");
+                                  "no-contact, no-bands, no-muscle-contact)");
     }
     if (end >= s.size()) break;
   }

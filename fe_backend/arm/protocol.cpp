@@ -9,8 +9,10 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "fe_backend/arm/geometry.hpp"
 #include "fe_backend/fe/assembly.hpp"
 #include "fe_backend/fe/contact.hpp"
+#include "fe_backend/fe/surface_contact.hpp"
 #include "fe_backend/fe/forces.hpp"
 #include "fe_backend/fe/vtu.hpp"
 
@@ -86,6 +88,9 @@ nlohmann::json StepRecord::to_json() const {
                    {"angle_solves", angle_solves},
                    {"wall_seconds", wall_seconds}};
   if (!deepest_contact.empty()) j["deepest_contact"] = deepest_contact;
+  j["max_muscle_penetration_mm"] = max_muscle_penetration_mm;
+  j["muscle_nodes_in_contact"] = muscle_nodes_in_contact;
+  if (!deepest_muscle_contact.empty()) j["deepest_muscle_contact"] = deepest_muscle_contact;
   if (!message.empty()) j["message"] = message;
   return j;
 }
@@ -267,6 +272,33 @@ fe::Problem arm_problem(const ArmModel& model, const ProtocolOptions& options) {
                             options.contact_stiffness, options.contact_smoothing});
     }
 
+  // Muscle on muscle: the free surface nodes of muscle A against the boundary of muscle B.
+  if (options.muscle_contact) {
+    std::vector<int> owner(mesh.num_nodes(), -1);
+    for (int e = 0; e < mesh.num_tets(); ++e)
+      for (std::size_t m = 0; m < model.muscles.size(); ++m)
+        if (mesh.region_names[mesh.tet_region[e]].rfind(model.muscles[m].name + ".", 0) == 0)
+          for (int a : mesh.tets[e]) owner[a] = static_cast<int>(m);
+    for (std::size_t A = 0; A < model.muscles.size(); ++A) {
+      std::vector<int> slaves;
+      for (int a = 0; a < mesh.num_nodes(); ++a)
+        if (surface[a] && !tied[a] && owner[a] == static_cast<int>(A)) slaves.push_back(a);
+      const std::string set = "contact." + model.muscles[A].name;
+      p.mesh.node_sets[set] = slaves;
+      for (std::size_t B = 0; B < model.muscles.size(); ++B) {
+        if (B == A) continue;
+        fe::SurfaceContact c;
+        c.name = model.muscles[A].name + "/" + model.muscles[B].name;
+        c.node_set = set;
+        for (const auto& part : region_parts()) c.master_regions.push_back(model.muscles[B].region(part));
+        c.stiffness = options.contact_stiffness;
+        c.search_radius = options.muscle_contact_search_mm;
+        c.max_depth = options.muscle_contact_max_depth_mm;
+        p.surface_contacts.push_back(c);
+      }
+    }
+  }
+
   // Bands over biceps and brachioradialis (paper Fig. 1): springs from mid-belly surface nodes to
   // the nearest bone axis point, each k = E A / (L n) so the band's stiffness E A / L is shared.
   if (options.bands && !bones.empty())
@@ -370,9 +402,21 @@ StepRecord ArmSimulation::run(fe::LoadStep step) {
   fe::SolverOptions so = options_.solver;
   fe::Penetration worst;
   so.after_increment = [&](const fe::State& s, int, int) {
-    if (p.contacts.empty()) return;
-    const fe::Penetration pen = fe::max_penetration(p, p.mesh.nodes + s.displacement, s.hinge_angle);
-    if (pen.depth > worst.depth) worst = pen;
+    const Eigen::Matrix3Xd x = p.mesh.nodes + s.displacement;
+    if (!p.contacts.empty()) {
+      const fe::Penetration pen = fe::max_penetration(p, x, s.hinge_angle);
+      if (pen.depth > worst.depth) worst = pen;
+    }
+    const fe::SurfacePenetration muscle = fe::max_surface_penetration(p, x);
+    if (muscle.depth > rec.max_muscle_penetration_mm) {
+      rec.max_muscle_penetration_mm = muscle.depth;
+      rec.deepest_muscle_contact = muscle.contact;
+    }
+    rec.muscle_nodes_in_contact = std::max(rec.muscle_nodes_in_contact, muscle.nodes_in_contact);
+    if (muscle.depth > worst.depth) {
+      worst.depth = muscle.depth;
+      worst.capsule = muscle.contact;
+    }
   };
   so.after_step = nullptr;
   const fe::SolveSummary summary = fe::solve(p, so, &impl_->state);
@@ -413,6 +457,11 @@ void accumulate(StepRecord& total, const StepRecord& part) {
     total.max_penetration_mm = part.max_penetration_mm;
     total.deepest_contact = part.deepest_contact;
   }
+  if (part.max_muscle_penetration_mm > total.max_muscle_penetration_mm) {
+    total.max_muscle_penetration_mm = part.max_muscle_penetration_mm;
+    total.deepest_muscle_contact = part.deepest_muscle_contact;
+  }
+  total.muscle_nodes_in_contact = std::max(total.muscle_nodes_in_contact, part.muscle_nodes_in_contact);
   total.converged = part.converged;
   total.theta_deg = part.theta_deg;
   total.hinge_moment_Nmm = part.hinge_moment_Nmm;

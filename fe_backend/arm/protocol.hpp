@@ -44,6 +44,13 @@ struct ProtocolOptions {
   bool contact = true;
   double contact_stiffness = 100.0;
   double contact_smoothing = 0.02;               // mm: rounded onset of the penalty force
+  // Muscle–muscle contact (fe/surface_contact.hpp): the free surface nodes of each muscle against
+  // the boundary of every other muscle, same k_c. Pairs closer than the search radius where an
+  // FE solve starts are its candidates; depths above max_depth (under half the thinnest tendon)
+  // are taken for the far side and ignored.
+  bool muscle_contact = true;
+  double muscle_contact_search_mm = 5.0;
+  double muscle_contact_max_depth_mm = 1.5;
   // The elastic bands: modulus (MPa), thickness and width (mm) of each band; springs from
   // `band_nodes` mid-belly surface nodes of biceps and brachioradialis to the nearest bone.
   bool bands = true;
@@ -88,7 +95,10 @@ struct StepRecord {
   int newton_iterations = 0, increments = 0, failed_increments = 0;
   int angle_solves = 0;                          // FE solves of the equilibrium search
   double max_penetration_mm = 0.0;               // over the step's converged increments
-  std::string deepest_contact;                   // capsule of the largest penetration
+  std::string deepest_contact;                   // capsule or muscle pair of the largest penetration
+  double max_muscle_penetration_mm = 0.0;        // muscle into muscle, over the converged increments
+  int muscle_nodes_in_contact = 0;               // most nodes in muscle–muscle contact at once
+  std::string deepest_muscle_contact;            // "slave/master" muscles of the deepest one
   double wall_seconds = 0.0;
   std::string message;                           // failure report
   nlohmann::json to_json() const;

@@ -196,4 +196,24 @@ void SurfaceContactSearch::active_terms(const Eigen::Matrix3Xd& x,
   }
 }
 
+SurfacePenetration max_surface_penetration(const Problem& problem, const Eigen::Matrix3Xd& x) {
+  SurfacePenetration worst;
+  if (problem.surface_contacts.empty()) return worst;
+  std::vector<char> carried(problem.mesh.num_nodes(), 0);
+  if (problem.hinge)
+    for (int a : problem.mesh.node_set(problem.hinge->node_set)) carried[a] = 1;
+  std::vector<SurfaceContactTerm> terms;
+  for (const SurfaceContact& c : problem.surface_contacts) {
+    terms.clear();
+    SurfaceContactSearch(problem.mesh, c, x, carried).active_terms(x, terms);
+    worst.nodes_in_contact += static_cast<int>(terms.size());
+    for (const SurfaceContactTerm& t : terms)
+      if (t.depth > worst.depth) {
+        worst.depth = t.depth;
+        worst.contact = c.name;
+      }
+  }
+  return worst;
+}
+
 }  // namespace prestretch::fe

@@ -16,6 +16,7 @@
 // within one solve is not seen.
 #include <Eigen/Dense>
 #include <array>
+#include <string>
 #include <vector>
 
 #include "fe_backend/fe/problem.hpp"
@@ -53,6 +54,15 @@ class SurfaceContactSearch {
   std::vector<std::array<int, 3>> faces_;
   std::vector<int> slaves_, candidate_ptr_, candidates_;
 };
+
+// Deepest surface-contact penetration at positions x (candidates searched at x; nodes carried by
+// the problem's hinge take no part), the contact's name and the nodes in contact.
+struct SurfacePenetration {
+  double depth = 0.0;   // mm
+  std::string contact;
+  int nodes_in_contact = 0;
+};
+SurfacePenetration max_surface_penetration(const Problem& problem, const Eigen::Matrix3Xd& x);
 
 // Closest point of the triangle (a, b, c) to y, with its barycentric coordinates; *interior is
 // true when it lies inside the triangle (not on an edge or vertex). The candidate search uses it.
