@@ -77,6 +77,22 @@ Problem hinged_bar_problem() {
   return p;
 }
 
+// A pre-stretched, activated bar with oblique fibres, bent by an end traction in 10 increments.
+Problem bent_activated_bar() {
+  Problem p = hinged_bar_problem();
+  p.hinge.reset();
+  Traction t;
+  t.face_set = "xmax";
+  t.traction = Eigen::Vector3d(0.0, 0.001, 0.0);
+  p.tractions = {t};
+  LoadStep step;
+  step.traction_scale = 1.0;
+  step.fibre["solid"] = FibreLoad{0.1, 0.3};
+  step.increments = 10;
+  p.steps = {step};
+  return p;
+}
+
 LoadValues active_loads(const Problem& p, HingeMode mode) {
   LoadValues loads;
   loads.fibre.assign(p.mesh.region_names.size(), FibreLoad{0.15, 0.6});
@@ -368,17 +384,7 @@ TEST(FeSolver, PseudoTransientReachesTheLoadSteppedEquilibrium) {
   // load-controlled Newton in 10 increments. In one increment Newton fails (25 iterations, with
   // and without line search); the pseudo-transient continuation must then solve that increment,
   // reach the same equilibrium, and end with Newton-like steps.
-  Problem p = hinged_bar_problem();
-  p.hinge.reset();
-  Traction t;
-  t.face_set = "xmax";
-  t.traction = Eigen::Vector3d(0.0, 0.001, 0.0);
-  p.tractions = {t};
-  LoadStep step;
-  step.traction_scale = 1.0;
-  step.fibre["solid"] = FibreLoad{0.1, 0.3};
-  step.increments = 10;
-  p.steps = {step};
+  Problem p = bent_activated_bar();
   SolverOptions options;
   options.residual_tolerance = 1e-11;
   options.growth_factor = 1.0;
@@ -410,21 +416,11 @@ TEST(FeSolver, PseudoTransientReachesTheLoadSteppedEquilibrium) {
 }
 
 TEST(FeSolver, ReusedFactorizationsReachTheSameEquilibrium) {
-  // The 10-increment bent bar of the test above, solved with every tangent factored and with
+  // The 10-increment bent bar, solved with every tangent factored and with
   // factors reused as MINRES preconditioners: the same equilibrium to 1e-8 of the largest
   // displacement, fewer factorizations, and no more Newton iterations (the reused solves are
   // converged linear solves, not approximations of the Newton step).
-  Problem p = hinged_bar_problem();
-  p.hinge.reset();
-  Traction t;
-  t.face_set = "xmax";
-  t.traction = Eigen::Vector3d(0.0, 0.001, 0.0);
-  p.tractions = {t};
-  LoadStep step;
-  step.traction_scale = 1.0;
-  step.fibre["solid"] = FibreLoad{0.1, 0.3};
-  step.increments = 10;
-  p.steps = {step};
+  Problem p = bent_activated_bar();
   SolverOptions options;
   options.residual_tolerance = 1e-11;
   options.growth_factor = 1.0;

@@ -103,8 +103,9 @@ TEST(FeSurfaceContact, ClosestPointOnTriangleMatchesDenseSampling) {
 }
 
 TEST(FeSurfaceContact, SlaveBlockOfTheTangentMatchesFiniteDifferences) {
-  // One node of the block pushed 0.1 mm into the punch (its projection inside a triangle):
-  // d = m·(x_1 − x) is linear in x, so the slave-node block k m mᵀ is exact.
+  // One node of the block pushed 0.1 mm into the punch, straight below the diagonal shared by
+  // two coplanar triangles: d = m·(x_1 − x) is linear in x there (whichever triangle holds the
+  // closest point), so the slave-node block k m mᵀ is exact.
   Problem p = compression(true, 2.0);
   Eigen::Matrix3Xd u = Eigen::Matrix3Xd::Zero(3, p.mesh.num_nodes());
   int slave = -1;

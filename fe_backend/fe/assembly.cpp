@@ -576,13 +576,13 @@ bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, Upper
       K.values[K.find(theta_equation_, theta_equation_)] += t.dthetadtheta;
     }
   }
-  // Deformable-body contact, Gauss–Newton: k c_a c_b m mᵀ with c = (−1, ξ_1, ξ_2, ξ_3).
+  // Deformable-body contact: k c_a c_b P with c = (1, −ξ_1, −ξ_2, −ξ_3) (surface_contact.hpp).
   for (const SurfaceContactTerm& t : surface_terms(x)) {
     const std::array<int, 4> nodes{t.node, t.face[0], t.face[1], t.face[2]};
-    const std::array<double, 4> c{-1.0, t.xi[0], t.xi[1], t.xi[2]};
-    const Eigen::Matrix3d mm = t.stiffness * t.outward * t.outward.transpose();
+    const std::array<double, 4> c{1.0, -t.xi[0], -t.xi[1], -t.xi[2]};
+    const Eigen::Matrix3d kP = t.stiffness * t.projector;
     for (int a = 0; a < 4; ++a)
-      for (int b = 0; b < 4; ++b) add_block(nodes[a], nodes[b], c[a] * c[b] * mm, x, K);
+      for (int b = 0; b < 4; ++b) add_block(nodes[a], nodes[b], c[a] * c[b] * kP, x, K);
   }
   if (theta_equation_ >= 0) {
     const int tt = K.find(theta_equation_, theta_equation_);

@@ -25,32 +25,6 @@ void sort_unique(std::vector<int>& v) {
   v.erase(std::unique(v.begin(), v.end()), v.end());
 }
 
-// Boundary triangles of a tet list (faces used by one tet only), oriented with the outward normal
-// (b − a) × (c − a) pointing away from the tet's fourth node.
-std::vector<std::array<int, 3>> boundary_faces(const Eigen::Matrix3Xd& nodes,
-                                               const std::vector<std::array<int, 4>>& tets) {
-  static constexpr int kFace[4][4] = {{1, 2, 3, 0}, {0, 3, 2, 1}, {0, 1, 3, 2}, {0, 2, 1, 3}};
-  std::map<std::array<int, 3>, std::pair<int, std::array<int, 4>>> count;   // sorted face -> uses
-  for (const auto& t : tets)
-    for (const auto& f : kFace) {
-      std::array<int, 3> key{t[f[0]], t[f[1]], t[f[2]]};
-      std::sort(key.begin(), key.end());
-      auto& entry = count[key];
-      ++entry.first;
-      entry.second = {t[f[0]], t[f[1]], t[f[2]], t[f[3]]};
-    }
-  std::vector<std::array<int, 3>> out;
-  for (const auto& [key, entry] : count) {
-    if (entry.first != 1) continue;
-    std::array<int, 3> f{entry.second[0], entry.second[1], entry.second[2]};
-    const Eigen::Vector3d a = nodes.col(f[0]), b = nodes.col(f[1]), c = nodes.col(f[2]);
-    const Eigen::Vector3d d = nodes.col(entry.second[3]);
-    if ((b - a).cross(c - a).dot(d - a) > 0.0) std::swap(f[1], f[2]);
-    out.push_back(f);
-  }
-  return out;
-}
-
 // --- Gmsh reader --------------------------------------------------------------------------------
 
 class MshLexer {
@@ -151,6 +125,31 @@ int gmsh_nodes_per_element(int type) {
 }
 
 }  // namespace
+
+std::vector<std::array<int, 3>> boundary_faces(const Eigen::Matrix3Xd& nodes,
+                                               const std::vector<std::array<int, 4>>& tets) {
+  static constexpr int kFace[4][4] = {{1, 2, 3, 0}, {0, 3, 2, 1}, {0, 1, 3, 2}, {0, 2, 1, 3}};
+  std::map<std::array<int, 3>, std::pair<int, std::array<int, 4>>> count;   // sorted face -> uses
+  for (const auto& t : tets)
+    for (const auto& f : kFace) {
+      std::array<int, 3> key{t[f[0]], t[f[1]], t[f[2]]};
+      std::sort(key.begin(), key.end());
+      auto& entry = count[key];
+      ++entry.first;
+      entry.second = {t[f[0]], t[f[1]], t[f[2]], t[f[3]]};
+    }
+  std::vector<std::array<int, 3>> out;
+  for (const auto& [key, entry] : count) {
+    if (entry.first != 1) continue;
+    std::array<int, 3> f{entry.second[0], entry.second[1], entry.second[2]};
+    const Eigen::Vector3d a = nodes.col(f[0]), b = nodes.col(f[1]), c = nodes.col(f[2]);
+    const Eigen::Vector3d d = nodes.col(entry.second[3]);
+    if ((b - a).cross(c - a).dot(d - a) > 0.0) std::swap(f[1], f[2]);
+    out.push_back(f);
+  }
+  return out;
+}
+
 
 int Mesh::region(const std::string& name) const {
   for (std::size_t r = 0; r < region_names.size(); ++r)

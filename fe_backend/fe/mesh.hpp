@@ -23,6 +23,11 @@ struct Mesh {
   const std::vector<int>& node_set(const std::string& name) const;  // throws likewise
 };
 
+// Boundary triangles of a tet list (faces used by one tet only), oriented with the outward normal
+// (b − a) × (c − a) pointing away from the tet's fourth node.
+std::vector<std::array<int, 3>> boundary_faces(const Eigen::Matrix3Xd& nodes,
+                                               const std::vector<std::array<int, 4>>& tets);
+
 // Signed volume of a tet (positive for the orientation the solver expects).
 double tet_volume(const Eigen::Matrix3Xd& nodes, const std::array<int, 4>& tet);
 

@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <map>
 #include <unordered_map>
 
 namespace prestretch::fe {
@@ -57,34 +56,13 @@ Eigen::Vector3d closest_point_on_triangle(const Eigen::Vector3d& a, const Eigen:
 
 namespace {
 
-// Boundary triangles of the tets of `regions`, oriented with the normal pointing away from the
-// tet they belong to (outward).
+// Boundary triangles of the tets of `regions`, oriented outward.
 std::vector<std::array<int, 3>> outward_boundary(const Mesh& mesh, const std::vector<int>& regions) {
-  static const int local[4][4] = {{1, 2, 3, 0}, {0, 2, 3, 1}, {0, 1, 3, 2}, {0, 1, 2, 3}};
-  std::map<std::array<int, 3>, std::pair<int, std::array<int, 4>>> seen;   // sorted face -> count, tet face
-  for (int e = 0; e < mesh.num_tets(); ++e) {
-    if (std::find(regions.begin(), regions.end(), mesh.tet_region[e]) == regions.end()) continue;
-    const auto& t = mesh.tets[e];
-    for (const auto& f : local) {
-      std::array<int, 3> key{t[f[0]], t[f[1]], t[f[2]]};
-      std::sort(key.begin(), key.end());
-      auto& entry = seen[key];
-      ++entry.first;
-      entry.second = {t[f[0]], t[f[1]], t[f[2]], t[f[3]]};
-    }
-  }
-  std::vector<std::array<int, 3>> faces;
-  for (const auto& [key, entry] : seen) {
-    if (entry.first != 1) continue;
-    const auto& [i, j, k, opposite] = entry.second;
-    const Eigen::Vector3d n =
-        (mesh.nodes.col(j) - mesh.nodes.col(i)).cross(mesh.nodes.col(k) - mesh.nodes.col(i));
-    if (n.dot(mesh.nodes.col(opposite) - mesh.nodes.col(i)) > 0.0)
-      faces.push_back({i, k, j});
-    else
-      faces.push_back({i, j, k});
-  }
-  return faces;
+  std::vector<std::array<int, 4>> tets;
+  for (int e = 0; e < mesh.num_tets(); ++e)
+    if (std::find(regions.begin(), regions.end(), mesh.tet_region[e]) != regions.end())
+      tets.push_back(mesh.tets[e]);
+  return boundary_faces(mesh.nodes, tets);
 }
 
 }  // namespace
@@ -156,42 +134,60 @@ SurfaceContactSearch::SurfaceContactSearch(const Mesh& mesh, const SurfaceContac
 
 void SurfaceContactSearch::active_terms(const Eigen::Matrix3Xd& x,
                                         std::vector<SurfaceContactTerm>& out) const {
+  struct Candidate {
+    double distance;
+    Eigen::Vector3d closest, normal;
+    std::array<double, 3> xi;
+    int face;
+  };
+  std::vector<Candidate> near;
   for (std::size_t s = 0; s < slaves_.size(); ++s) {
     const Eigen::Vector3d y = x.col(slaves_[s]);
-    // Among the candidate triangles whose plane projection of y lies inside them, the node is in
-    // contact with the nearest one it is behind, unless it is in front of a nearer one. (The
-    // distance to the closest boundary point would be 0 for a node that lies in the plane of a
-    // side wall, e.g. two blocks flush at their sides, and miss the face it has pressed into.)
-    double depth = std::numeric_limits<double>::infinity(), front = depth;
-    SurfaceContactTerm term;
+    near.clear();
     for (int q = candidate_ptr_[s]; q < candidate_ptr_[s + 1]; ++q) {
       const auto& f = faces_[candidates_[q]];
       const Eigen::Vector3d a = x.col(f[0]), b = x.col(f[1]), c = x.col(f[2]);
-      const Eigen::Vector3d ab = b - a, ac = c - a, normal_area = ab.cross(ac);
-      const double area2 = normal_area.squaredNorm();
-      if (!(area2 > 0.0)) continue;
-      // Barycentric coordinates of the projection (Cramer's rule in the plane).
-      const Eigen::Vector3d ay = y - a;
-      const double v = ay.cross(ac).dot(normal_area) / area2, w = ab.cross(ay).dot(normal_area) / area2;
-      const double tol = 1e-9;
-      if (v < -tol || w < -tol || v + w > 1.0 + tol) continue;
-      const Eigen::Vector3d normal = normal_area / std::sqrt(area2);
-      const double g = normal.dot(ay);
-      const double flush = 1e-9 * std::sqrt(std::sqrt(area2));   // in the face's plane
-      if (g > flush) {
-        front = std::min(front, g);
-      } else if (g < -flush && -g < depth) {
-        depth = -g;
-        term.face = f;
-        const double vc = std::clamp(v, 0.0, 1.0), wc = std::clamp(w, 0.0, 1.0 - vc);
-        term.xi = {1.0 - vc - wc, vc, wc};
-        term.outward = normal;
-      }
+      const Eigen::Vector3d normal_area = (b - a).cross(c - a);
+      if (!(normal_area.squaredNorm() > 0.0)) continue;
+      Candidate k;
+      k.closest = closest_point_on_triangle(a, b, c, y, k.xi);
+      k.distance = (k.closest - y).norm();
+      k.normal = normal_area.normalized();
+      k.face = candidates_[q];
+      near.push_back(k);
     }
-    if (!std::isfinite(depth) || front < depth || depth > contact_.max_depth) continue;
+    if (near.empty()) continue;
+    // The closest point (strictly the smallest distance, so that a triangle containing the
+    // projection wins over its neighbour's edge point); where several triangles share it (an
+    // edge or a vertex), the sum of their normals decides inside or outside (a pseudo-normal).
+    const Candidate& best = *std::min_element(
+        near.begin(), near.end(), [](const Candidate& u, const Candidate& v) { return u.distance < v.distance; });
+    const double d = best.distance;
+    if (!(d > 0.0) || d > contact_.max_depth) continue;
+    Eigen::Vector3d normals = Eigen::Vector3d::Zero();
+    for (const Candidate& k : near)
+      if ((k.closest - best.closest).norm() <= 1e-9 * (1.0 + d)) normals += k.normal;
+    if (normals.dot(y - best.closest) >= 0.0) continue;   // outside
+    SurfaceContactTerm term;
     term.node = slaves_[s];
-    term.depth = depth;
+    term.face = faces_[best.face];
+    term.xi = best.xi;
+    term.depth = d;
+    term.outward = (best.closest - y) / d;
     term.stiffness = contact_.stiffness;
+    // Hessian of ½ d² in y: the normal direction when y is straight behind the plane of the
+    // triangle (inside it, or on an edge or vertex between coplanar triangles), the plane normal
+    // to the edge on an edge, every direction at a vertex.
+    const int on = (best.xi[0] > 0.0) + (best.xi[1] > 0.0) + (best.xi[2] > 0.0);
+    if (on == 3 || std::abs(best.normal.dot(term.outward)) > 1.0 - 1e-9) {
+      term.projector = best.normal * best.normal.transpose();
+    } else if (on == 2) {
+      const int i = best.xi[0] > 0.0 ? 0 : 1, j = best.xi[2] > 0.0 ? 2 : 1;
+      const Eigen::Vector3d e = (x.col(term.face[j]) - x.col(term.face[i])).normalized();
+      term.projector = Eigen::Matrix3d::Identity() - e * e.transpose();
+    } else {
+      term.projector = Eigen::Matrix3d::Identity();
+    }
     out.push_back(term);
   }
 }

@@ -1,15 +1,15 @@
 #pragma once
 // Frictionless penalty contact of nodes with the boundary of a deformable body (muscle on muscle,
-// Problem::surface_contacts), node to surface. A slave node x has entered the master body when
-// its projection p = Σ ξ_i x_i onto the plane of a boundary triangle (x_1, x_2, x_3) lies inside
-// the triangle and x is behind it, at depth d = −m·(x − x_1) with m the outward unit normal; the
-// nearest such triangle counts, unless x is in front of a nearer one. The node carries the energy
-// E = ½ k d², and
-//   ∂d/∂x = −m,   ∂d/∂x_i = ξ_i m
-// exactly (the variations of ξ and of m are orthogonal to m at the projection), so the residual
-// is the gradient of E. The tangent keeps k (∂d)(∂d)ᵀ and drops k d ∂²d (a Gauss–Newton tangent: exact
-// when d → 0, symmetric, positive semi-definite), so Newton converges linearly while the depth
-// changes and quadratically once the contact set and depths settle.
+// Problem::surface_contacts), node to surface. A slave node x inside the master body is at depth
+// d = |p − x| below the closest point p = Σ ξ_i x_i of the boundary triangles; inside or outside
+// is decided by the triangle's outward normal, or where several triangles share p (an edge or a
+// vertex) by the sum of their normals. The node carries E = ½ k d², continuous and with a
+// continuous gradient across the surface. With m = (p − x)/d,
+//   ∂E/∂x = −k d m,   ∂E/∂x_i = k d ξ_i m
+// exactly. The tangent's blocks are k c_a c_b P with c = (1, −ξ_1, −ξ_2, −ξ_3) and P the Hessian
+// of ½ d² in x: m mᵀ when p is inside a triangle, I − e eᵀ on an edge of direction e, I at a
+// vertex. That is exact in the slave node and at a vertex; it leaves out the turning of a
+// triangle's plane or edge with its nodes (first order in d). Symmetric, positive semi-definite.
 //
 // Candidate (node, triangle) pairs are found once, at the positions a solve starts from, within
 // `search_radius`: they fix the sparsity pattern for that solve. Sliding farther than the radius
@@ -26,9 +26,10 @@ namespace prestretch::fe {
 struct SurfaceContactTerm {
   int node = -1;
   std::array<int, 3> face{};         // master triangle, outward orientation
-  std::array<double, 3> xi{};        // barycentric coordinates of the projection
+  std::array<double, 3> xi{};        // barycentric coordinates of the closest point p
   double depth = 0.0;                // mm, > 0
-  Eigen::Vector3d outward = Eigen::Vector3d::Zero();   // m, the triangle's outward unit normal
+  Eigen::Vector3d outward = Eigen::Vector3d::Zero();   // m = (p − x)/d, unit
+  Eigen::Matrix3d projector = Eigen::Matrix3d::Zero(); // P, the Hessian of ½ d² in x
   double stiffness = 0.0;            // k, N/mm
 };
 
@@ -65,7 +66,7 @@ struct SurfacePenetration {
 SurfacePenetration max_surface_penetration(const Problem& problem, const Eigen::Matrix3Xd& x);
 
 // Closest point of the triangle (a, b, c) to y, with its barycentric coordinates; *interior is
-// true when it lies inside the triangle (not on an edge or vertex). The candidate search uses it.
+// true when it lies inside the triangle (not on an edge or vertex).
 Eigen::Vector3d closest_point_on_triangle(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
                                           const Eigen::Vector3d& c, const Eigen::Vector3d& y,
                                           std::array<double, 3>& xi, bool* interior = nullptr);
