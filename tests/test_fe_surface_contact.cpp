@@ -105,43 +105,49 @@ TEST(FeSurfaceContact, ClosestPointOnTriangleMatchesDenseSampling) {
 TEST(FeSurfaceContact, SlaveBlockOfTheTangentMatchesFiniteDifferences) {
   // One node of the block pushed 0.1 mm into the punch, straight below the diagonal shared by
   // two coplanar triangles: d = m·(x_1 − x) is linear in x there (whichever triangle holds the
-  // closest point), so the slave-node block k m mᵀ is exact.
-  Problem p = compression(true, 2.0);
-  Eigen::Matrix3Xd u = Eigen::Matrix3Xd::Zero(3, p.mesh.num_nodes());
-  int slave = -1;
-  for (int a : p.mesh.node_set("lower.zmax"))
-    if (std::abs(p.mesh.nodes(0, a) - 1.0) < 1e-12 && std::abs(p.mesh.nodes(1, a) - 1.0) < 1e-12) slave = a;
-  ASSERT_GE(slave, 0);
-  u(2, slave) = 0.1;
-  const Assembler as(p, &u);
-  LoadValues loads;
-  loads.fibre.assign(2, FibreLoad{});
-  const Eigen::VectorXd z = as.unknowns(u, 0.0);
-  UpperMatrix K = as.pattern();
-  ASSERT_TRUE(as.tangent(z, loads, K));
-  const Eigen::MatrixXd Kd = K.dense();
-  const double h = 1e-6;
-  for (int c = 0; c < 3; ++c) {
-    const int j = as.equation(slave, c);
-    ASSERT_GE(j, 0);
-    Eigen::VectorXd zp = z, zm = z, Rp, Rm;
-    zp[j] += h;
-    zm[j] -= h;
-    ASSERT_TRUE(as.residual(zp, loads, Rp));
-    ASSERT_TRUE(as.residual(zm, loads, Rm));
-    const Eigen::VectorXd fd = (Rp - Rm) / (2 * h);
-    for (int r = 0; r < 3; ++r) EXPECT_NEAR(Kd(as.equation(slave, r), j), fd[as.equation(slave, r)], 1e-6);
+  // closest point), so the slave-node block f'(d) m mᵀ is exact. Without smoothing f = k d; with
+  // smoothing s = 0.3 mm > d the rounded onset f = k d²/(2s).
+  for (const double smoothing : {0.0, 0.3}) {
+    Problem p = compression(true, 2.0);
+    p.surface_contacts[0].smoothing = smoothing;
+    Eigen::Matrix3Xd u = Eigen::Matrix3Xd::Zero(3, p.mesh.num_nodes());
+    int slave = -1;
+    for (int a : p.mesh.node_set("lower.zmax"))
+      if (std::abs(p.mesh.nodes(0, a) - 1.0) < 1e-12 && std::abs(p.mesh.nodes(1, a) - 1.0) < 1e-12) slave = a;
+    ASSERT_GE(slave, 0);
+    u(2, slave) = 0.1;
+    const Assembler as(p, &u);
+    LoadValues loads;
+    loads.fibre.assign(2, FibreLoad{});
+    const Eigen::VectorXd z = as.unknowns(u, 0.0);
+    UpperMatrix K = as.pattern();
+    ASSERT_TRUE(as.tangent(z, loads, K));
+    const Eigen::MatrixXd Kd = K.dense();
+    const double h = 1e-6;
+    for (int c = 0; c < 3; ++c) {
+      const int j = as.equation(slave, c);
+      ASSERT_GE(j, 0);
+      Eigen::VectorXd zp = z, zm = z, Rp, Rm;
+      zp[j] += h;
+      zm[j] -= h;
+      ASSERT_TRUE(as.residual(zp, loads, Rp));
+      ASSERT_TRUE(as.residual(zm, loads, Rm));
+      const Eigen::VectorXd fd = (Rp - Rm) / (2 * h);
+      for (int r = 0; r < 3; ++r)
+        EXPECT_NEAR(Kd(as.equation(slave, r), j), fd[as.equation(slave, r)], 1e-6) << "s = " << smoothing;
+    }
+    // The contact force on the slave node along the outward normal of the punch's bottom (−z),
+    // on top of the element forces (compare with contact off).
+    Problem off = p;
+    off.surface_contacts.clear();
+    const Assembler as_off(off, &u);
+    Eigen::VectorXd R, R_off;
+    ASSERT_TRUE(as.residual(z, loads, R));
+    ASSERT_TRUE(as_off.residual(z, loads, R_off));
+    const double f = smoothing > 0.0 ? 2.0 * 0.1 * 0.1 / (2.0 * smoothing) : 2.0 * 0.1;
+    EXPECT_NEAR(R[as.equation(slave, 2)] - R_off[as.equation(slave, 2)], f, 1e-12);
+    EXPECT_NEAR(R[as.equation(slave, 0)] - R_off[as.equation(slave, 0)], 0.0, 1e-12);
   }
-  // The contact force on the slave node: k d along the outward normal of the punch's bottom
-  // (−z), d = 0.1 mm, on top of the element forces (compare with contact off).
-  Problem off = p;
-  off.surface_contacts.clear();
-  const Assembler as_off(off, &u);
-  Eigen::VectorXd R, R_off;
-  ASSERT_TRUE(as.residual(z, loads, R));
-  ASSERT_TRUE(as_off.residual(z, loads, R_off));
-  EXPECT_NEAR(R[as.equation(slave, 2)] - R_off[as.equation(slave, 2)], 2.0 * 0.1, 1e-12);
-  EXPECT_NEAR(R[as.equation(slave, 0)] - R_off[as.equation(slave, 0)], 0.0, 1e-12);
 }
 
 TEST(FeSurfaceContact, RigidPunchCompressesLikeAPrescribedTop) {

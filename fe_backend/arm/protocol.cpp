@@ -294,6 +294,7 @@ fe::Problem arm_problem(const ArmModel& model, const ProtocolOptions& options) {
         c.stiffness = options.contact_stiffness;
         c.search_radius = options.muscle_contact_search_mm;
         c.max_depth = options.muscle_contact_max_depth_mm;
+        c.smoothing = options.contact_smoothing;
         p.surface_contacts.push_back(c);
       }
     }

@@ -498,9 +498,9 @@ bool Assembler::residual(const Eigen::VectorXd& z, const LoadValues& loads, Eige
       interaction_moment += t.dtheta;
     }
   }
-  // Deformable-body contact: ∂E/∂x = −k d m at the slave node, k d ξ_i m at the triangle's nodes.
+  // Deformable-body contact: ∂E/∂x = −f m at the slave node, f ξ_i m at the triangle's nodes.
   for (const SurfaceContactTerm& t : surface_terms(x)) {
-    const Eigen::Vector3d f = t.stiffness * t.depth * t.outward;
+    const Eigen::Vector3d f = t.force * t.outward;
     r.col(t.node) -= f;
     for (int i = 0; i < 3; ++i) r.col(t.face[i]) += t.xi[i] * f;
   }
@@ -576,11 +576,13 @@ bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, Upper
       K.values[K.find(theta_equation_, theta_equation_)] += t.dthetadtheta;
     }
   }
-  // Deformable-body contact: k c_a c_b P with c = (1, −ξ_1, −ξ_2, −ξ_3) (surface_contact.hpp).
+  // Deformable-body contact: c_a c_b [f' m mᵀ + (f/d)(P − m mᵀ)], c = (1, −ξ_1, −ξ_2, −ξ_3)
+  // (surface_contact.hpp).
   for (const SurfaceContactTerm& t : surface_terms(x)) {
     const std::array<int, 4> nodes{t.node, t.face[0], t.face[1], t.face[2]};
     const std::array<double, 4> c{1.0, -t.xi[0], -t.xi[1], -t.xi[2]};
-    const Eigen::Matrix3d kP = t.stiffness * t.projector;
+    const Eigen::Matrix3d mm = t.outward * t.outward.transpose();
+    const Eigen::Matrix3d kP = t.force_rate * mm + t.force / t.depth * (t.projector - mm);
     for (int a = 0; a < 4; ++a)
       for (int b = 0; b < 4; ++b) add_block(nodes[a], nodes[b], c[a] * c[b] * kP, x, K);
   }

@@ -96,6 +96,8 @@ void validate(const Problem& problem) {
     if (!(c.search_radius > 0.0) || !std::isfinite(c.search_radius) || !(c.max_depth > 0.0) ||
         !std::isfinite(c.max_depth))
       throw std::invalid_argument(where + ": search_radius and max_depth must be > 0");
+    if (!(c.smoothing >= 0.0) || !(c.smoothing < c.max_depth))
+      throw std::invalid_argument(where + ": smoothing must be >= 0 and below max_depth");
   }
   if (problem.steps.empty()) throw std::invalid_argument("problem has no load steps");
   for (std::size_t s = 0; s < problem.steps.size(); ++s) {

@@ -101,6 +101,7 @@ struct SurfaceContact {
   double stiffness = 0.0;                  // penalty k, N/mm per node
   double search_radius = 5.0;              // mm
   double max_depth = 3.0;                  // mm
+  double smoothing = 0.0;                  // mm: rounded onset of the force (as ContactCapsule)
 };
 
 enum class HingeMode { moment, angle };

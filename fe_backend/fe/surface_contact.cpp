@@ -174,7 +174,14 @@ void SurfaceContactSearch::active_terms(const Eigen::Matrix3Xd& x,
     term.xi = best.xi;
     term.depth = d;
     term.outward = (best.closest - y) / d;
-    term.stiffness = contact_.stiffness;
+    const double k = contact_.stiffness, sm = contact_.smoothing;
+    if (sm > 0.0 && d < sm) {
+      term.force = k * d * d / (2.0 * sm);
+      term.force_rate = k * d / sm;
+    } else {
+      term.force = k * (d - (sm > 0.0 ? 0.5 * sm : 0.0));
+      term.force_rate = k;
+    }
     // Hessian of ½ d² in y: the normal direction when y is straight behind the plane of the
     // triangle (inside it, or on an edge or vertex between coplanar triangles), the plane normal
     // to the edge on an edge, every direction at a vertex.

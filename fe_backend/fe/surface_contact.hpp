@@ -3,13 +3,16 @@
 // Problem::surface_contacts), node to surface. A slave node x inside the master body is at depth
 // d = |p − x| below the closest point p = Σ ξ_i x_i of the boundary triangles; inside or outside
 // is decided by the triangle's outward normal, or where several triangles share p (an edge or a
-// vertex) by the sum of their normals. The node carries E = ½ k d², continuous and with a
-// continuous gradient across the surface. With m = (p − x)/d,
-//   ∂E/∂x = −k d m,   ∂E/∂x_i = k d ξ_i m
-// exactly. The tangent's blocks are k c_a c_b P with c = (1, −ξ_1, −ξ_2, −ξ_3) and P the Hessian
-// of ½ d² in x: m mᵀ when p is inside a triangle, I − e eᵀ on an edge of direction e, I at a
-// vertex. That is exact in the slave node and at a vertex; it leaves out the turning of a
-// triangle's plane or edge with its nodes (first order in d). Symmetric, positive semi-definite.
+// vertex) by the sum of their normals. The node carries E(d) with the force f = E'(d) = k d, or
+// with smoothing s > 0 the rounded onset f = k d²/(2s) for d < s and k (d − s/2) beyond (as the
+// capsule contact, contact.hpp): the contact stiffness then grows from 0 instead of jumping to k,
+// so Newton does not cycle with nodes going in and out. With m = (p − x)/d,
+//   ∂E/∂x = −f m,   ∂E/∂x_i = f ξ_i m
+// exactly. The tangent's blocks are c_a c_b [f' m mᵀ + (f/d)(P − m mᵀ)] with
+// c = (1, −ξ_1, −ξ_2, −ξ_3) and P the Hessian of ½ d² in x: m mᵀ when p is inside a triangle,
+// I − e eᵀ on an edge of direction e, I at a vertex. That is exact in the slave node; it leaves
+// out the turning of a triangle's plane or edge with its nodes (first order in d). Symmetric,
+// positive semi-definite.
 //
 // Candidate (node, triangle) pairs are found once, at the positions a solve starts from, within
 // `search_radius`: they fix the sparsity pattern for that solve. Sliding farther than the radius
@@ -30,7 +33,8 @@ struct SurfaceContactTerm {
   double depth = 0.0;                // mm, > 0
   Eigen::Vector3d outward = Eigen::Vector3d::Zero();   // m = (p − x)/d, unit
   Eigen::Matrix3d projector = Eigen::Matrix3d::Zero(); // P, the Hessian of ½ d² in x
-  double stiffness = 0.0;            // k, N/mm
+  double force = 0.0;                // f(d), N
+  double force_rate = 0.0;           // f'(d), N/mm
 };
 
 class SurfaceContactSearch {
