@@ -77,19 +77,24 @@ Problem hinged_bar_problem() {
   return p;
 }
 
+// One load step: a traction (MPa) on the face set "xmax" and a fibre load on region "solid".
+void set_traction_step(Problem& p, const Eigen::Vector3d& traction, FibreLoad fibre, int increments) {
+  Traction t;
+  t.face_set = "xmax";
+  t.traction = traction;
+  p.tractions = {t};
+  LoadStep step;
+  step.traction_scale = 1.0;
+  step.fibre["solid"] = fibre;
+  step.increments = increments;
+  p.steps = {step};
+}
+
 // A pre-stretched, activated bar with oblique fibres, bent by an end traction in 10 increments.
 Problem bent_activated_bar() {
   Problem p = hinged_bar_problem();
   p.hinge.reset();
-  Traction t;
-  t.face_set = "xmax";
-  t.traction = Eigen::Vector3d(0.0, 0.001, 0.0);
-  p.tractions = {t};
-  LoadStep step;
-  step.traction_scale = 1.0;
-  step.fibre["solid"] = FibreLoad{0.1, 0.3};
-  step.increments = 10;
-  p.steps = {step};
+  set_traction_step(p, Eigen::Vector3d(0.0, 0.001, 0.0), FibreLoad{0.1, 0.3}, 10);
   return p;
 }
 
@@ -343,15 +348,7 @@ TEST(FeSolver, NewtonConvergesQuadratically) {
   DirichletCondition fix;
   fix.node_set = "xmin";
   p.dirichlet = {fix};
-  Traction t;
-  t.face_set = "xmax";
-  t.traction = Eigen::Vector3d(0.0005, 0.0, 0.0);
-  p.tractions = {t};
-  LoadStep step;
-  step.traction_scale = 1.0;
-  step.fibre["solid"] = FibreLoad{0.05, 0.0};
-  step.increments = 1;
-  p.steps = {step};
+  set_traction_step(p, Eigen::Vector3d(0.0005, 0.0, 0.0), FibreLoad{0.05, 0.0}, 1);
   SolverOptions options;
   options.residual_tolerance = 1e-13;
   options.absolute_residual_tolerance = 1e-13;
