@@ -31,24 +31,9 @@ const char* const kParts[] = {"belly", "transition_proximal", "transition_distal
 
 // Nodes on the boundary of the mesh (faces that belong to one tet only).
 std::vector<char> boundary_nodes(const fe::Mesh& mesh) {
-  std::vector<std::array<int, 3>> faces;
-  faces.reserve(4 * mesh.tets.size());
-  static const int local[4][3] = {{1, 2, 3}, {0, 2, 3}, {0, 1, 3}, {0, 1, 2}};
-  for (const auto& t : mesh.tets)
-    for (const auto& f : local) {
-      std::array<int, 3> face{t[f[0]], t[f[1]], t[f[2]]};
-      std::sort(face.begin(), face.end());
-      faces.push_back(face);
-    }
-  std::sort(faces.begin(), faces.end());
   std::vector<char> on(mesh.num_nodes(), 0);
-  for (std::size_t i = 0; i < faces.size();) {
-    std::size_t j = i + 1;
-    while (j < faces.size() && faces[j] == faces[i]) ++j;
-    if (j - i == 1)
-      for (int a : faces[i]) on[a] = 1;
-    i = j;
-  }
+  for (const auto& f : fe::boundary_faces(mesh.nodes, mesh.tets))
+    for (int a : f) on[a] = 1;
   return on;
 }
 
@@ -274,11 +259,11 @@ fe::Problem arm_problem(const ArmModel& model, const ProtocolOptions& options) {
 
   // Muscle on muscle: the free surface nodes of muscle A against the boundary of muscle B.
   if (options.muscle_contact) {
-    std::vector<int> owner(mesh.num_nodes(), -1);
+    std::vector<int> region_owner(mesh.region_names.size(), -1), owner(mesh.num_nodes(), -1);
+    for (std::size_t m = 0; m < model.muscles.size(); ++m)
+      for (const auto& part : region_parts()) region_owner[mesh.region(model.muscles[m].region(part))] = static_cast<int>(m);
     for (int e = 0; e < mesh.num_tets(); ++e)
-      for (std::size_t m = 0; m < model.muscles.size(); ++m)
-        if (mesh.region_names[mesh.tet_region[e]].rfind(model.muscles[m].name + ".", 0) == 0)
-          for (int a : mesh.tets[e]) owner[a] = static_cast<int>(m);
+      for (int a : mesh.tets[e]) owner[a] = region_owner[mesh.tet_region[e]];
     for (std::size_t A = 0; A < model.muscles.size(); ++A) {
       std::vector<int> slaves;
       for (int a = 0; a < mesh.num_nodes(); ++a)

@@ -384,10 +384,7 @@ bool CholmodSolver::solve(const double* b, double* x) {
       }
       // The old factor no longer fits: factor this tangent (K is held in s.K) and solve again.
       s.reusable = false;
-      const UpperMatrix tangent = s.K;
-      const bool factored = factorize(tangent);
-      s.A->x = s.K.values.data();   // not the local copy
-      return factored && solve(b, x);
+      return factorize(s.K) && solve(b, x);
     }
     case Impl::Active::shifted: {
       double residual = 1.0;

@@ -54,34 +54,20 @@ Eigen::Vector3d closest_point_on_triangle(const Eigen::Vector3d& a, const Eigen:
   return a + v * ab + w * ac;
 }
 
-namespace {
-
-// Boundary triangles of the tets of `regions`, oriented outward.
-std::vector<std::array<int, 3>> outward_boundary(const Mesh& mesh, const std::vector<int>& regions) {
-  std::vector<std::array<int, 4>> tets;
-  for (int e = 0; e < mesh.num_tets(); ++e)
-    if (std::find(regions.begin(), regions.end(), mesh.tet_region[e]) != regions.end())
-      tets.push_back(mesh.tets[e]);
-  return boundary_faces(mesh.nodes, tets);
-}
-
-}  // namespace
-
 SurfaceContactSearch::SurfaceContactSearch(const Mesh& mesh, const SurfaceContact& contact,
                                            const Eigen::Matrix3Xd& x, const std::vector<char>& skip)
     : contact_(contact) {
-  std::vector<int> regions;
-  for (const std::string& r : contact.master_regions) regions.push_back(mesh.region(r));
-  std::vector<char> master_node(mesh.num_nodes(), 0);
-  for (const auto& f : outward_boundary(mesh, regions)) {
-    bool skipped = false;
-    for (int a : f) skipped = skipped || skip[a];
-    if (skipped) continue;
-    faces_.push_back(f);
-  }
+  // The master body's tets, its nodes and its outward boundary.
+  std::vector<char> master_region(mesh.region_names.size(), 0), master_node(mesh.num_nodes(), 0);
+  for (const std::string& r : contact.master_regions) master_region[mesh.region(r)] = 1;
+  std::vector<std::array<int, 4>> tets;
   for (int e = 0; e < mesh.num_tets(); ++e)
-    if (std::find(regions.begin(), regions.end(), mesh.tet_region[e]) != regions.end())
+    if (master_region[mesh.tet_region[e]]) {
+      tets.push_back(mesh.tets[e]);
       for (int a : mesh.tets[e]) master_node[a] = 1;
+    }
+  for (const auto& f : boundary_faces(mesh.nodes, tets))
+    if (!skip[f[0]] && !skip[f[1]] && !skip[f[2]]) faces_.push_back(f);
 
   // Uniform grid of cell size h over the faces' bounding boxes grown by the search radius.
   const double R = contact.search_radius;
