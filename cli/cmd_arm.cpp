@@ -109,7 +109,8 @@ void register_arm(CLI::App& app) {
   common(run);
   run->add_option("--prestretch", args->prestretch, "an=..,bi=..,ba=..,br=..,tr=.. in [0.05, 0.45]")->required();
   run->add_option("--vtu", args->vtu, "directory for a VTU/PVD series (one file per load step)");
-  run->add_option("--rtol", args->rtol, "Newton relative residual tolerance");
+  run->add_option("--rtol", args->rtol, "Newton relative residual tolerance (default 0: absolute test only)")
+      ->check(CLI::NonNegativeNumber);
   run->add_option("--atol", args->atol, "Newton absolute residual tolerance, N (default 0.02)")
       ->check(CLI::Range(1e-9, 1e3));
   run->callback([args] { run_arm(*args); });
@@ -117,7 +118,8 @@ void register_arm(CLI::App& app) {
   common(sc);
   sc->add_option("--prestretch", args->prestretch, "an=..,bi=..,ba=..,br=..,tr=..")->required();
   sc->add_option("--sequence", args->sequence, "table7 or a CSV file (header: muscle keys)")->capture_default_str();
-  sc->add_option("--rtol", args->rtol, "Newton relative residual tolerance");
+  sc->add_option("--rtol", args->rtol, "Newton relative residual tolerance (default 0: absolute test only)")
+      ->check(CLI::NonNegativeNumber);
   sc->add_option("--atol", args->atol, "Newton absolute residual tolerance, N (default 0.02)")
       ->check(CLI::Range(1e-9, 1e3));
   sc->callback([args] { run_scenarios(*args); });

@@ -49,6 +49,7 @@ TEST(ArmBackendOptions, DefaultsAreTheProtocolDefaults) {
 TEST(ArmBackendOptions, BadItemsAreNamed) {
   EXPECT_NE(error_of("coarse,atol=0").find("atol must be > 0"), std::string::npos);
   EXPECT_NE(error_of("pieces=0").find("pieces must be >= 1"), std::string::npos);
+  EXPECT_NE(error_of("rtol=-1").find("rtol must be >= 0"), std::string::npos);
   EXPECT_NE(error_of("rtol=abc").find("option 'rtol' needs a number, got 'abc'"), std::string::npos);
   EXPECT_NE(error_of("speed=3").find("unknown option 'speed=3'"), std::string::npos);
   EXPECT_NE(error_of("huge").find("huge"), std::string::npos);

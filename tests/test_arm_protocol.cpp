@@ -191,6 +191,25 @@ TEST(ArmProtocol, BadInputIsRejectedBeforeAnySolve) {
   }
 }
 
+// A converged step whose insertion force is beyond what a muscle can carry ends the protocol
+// (the guard against spurious equilibria, ProtocolOptions::max_insertion_force_N). With a limit
+// below the stand-in's LS-1 forces it must fire there and name the muscle.
+TEST(ArmProtocol, ImplausibleInsertionForceFailsTheStep) {
+  ProtocolOptions o = standin_options();
+  ArmSimulation sim(standin(), {{"bi", 0.1}, {"tr", 0.1}}, o);
+  const StepRecord ls1 = sim.prestretch_step();
+  ASSERT_TRUE(ls1.converged) << ls1.message;
+  const double largest = std::max(ls1.force_N.at("bi"), ls1.force_N.at("tr"));
+  ASSERT_GT(largest, 0.0);
+  o.max_insertion_force_N = 0.5 * largest;
+  const ProtocolSummary s = run_protocol(standin(), {{"bi", 0.1}, {"tr", 0.1}}, o);
+  EXPECT_FALSE(s.converged);
+  EXPECT_EQ(s.failed_step, ls1.name);
+  EXPECT_NE(s.message.find("spurious equilibrium"), std::string::npos) << s.message;
+  const std::string key = ls1.force_N.at("bi") > o.max_insertion_force_N ? "bi" : "tr";
+  EXPECT_NE(s.message.find("the " + key + " insertion"), std::string::npos) << s.message;
+}
+
 TEST(ArmProtocol, BandSpringsFollowEAOverL) {
   const ProtocolOptions o;
   const fe::Problem p = arm_problem(standin(), o);

@@ -46,6 +46,8 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       o.mesh_file = value;
     } else if (key == "rtol") {
       o.protocol.solver.residual_tolerance = number(key, value);
+      if (!(o.protocol.solver.residual_tolerance >= 0))
+        throw std::invalid_argument("arm backend: rtol must be >= 0");
     } else if (key == "atol") {
       o.protocol.solver.absolute_residual_tolerance = number(key, value);
       if (!(o.protocol.solver.absolute_residual_tolerance > 0))

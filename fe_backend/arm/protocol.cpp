@@ -53,7 +53,13 @@ std::string fmt(const char* f, double v) {
 
 fe::SolverOptions arm_solver_options() {
   fe::SolverOptions o;
-  o.residual_tolerance = 1e-6;
+  // Absolute test only. The relative one is measured against the residual where an increment
+  // starts; in LS-2 that is the jump of the forearm-carried nodes into the stiff distal tendons
+  // (C4 = 25), up to 1e10 N at a corner of the box, and 1e-6 of it accepted a residual of
+  // kilonewtons: a brachioradialis tendon layer stretched to λ = 1.84 carrying 2.8e7 N
+  // (an .05 bi .45 ba .45 br .45 tr .05, docs/arm.md). The forces here are at most a few
+  // hundred N, so 20 mN is also about 1e-4 of the largest of them.
+  o.residual_tolerance = 0.0;
   o.absolute_residual_tolerance = 2e-2;
   o.max_newton_iterations = 15;
   o.min_increment = 1.0 / 64.0;
@@ -707,6 +713,17 @@ ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch
   }
   int index = 0;
   auto keep = [&](StepRecord rec) {
+    // A converged step is still rejected when a muscle carries far more than it can: the largest
+    // active force is PCSA × σ_max ≈ 450 N (triceps), so a force above the limit is a spurious
+    // equilibrium (a folded or overstretched tendon layer), not a result.
+    for (const auto& [key, f] : rec.force_N) {
+      if (rec.converged && !(f <= options.max_insertion_force_N)) {
+        rec.converged = false;
+        rec.message = "spurious equilibrium: the force through the " + key + " insertion is " +
+                      fmt("%.4g", f) + " N, above the limit of " +
+                      fmt("%.4g", options.max_insertion_force_N) + " N (max_insertion_force_N)";
+      }
+    }
     out.steps.push_back(rec);
     if (options.after_step) options.after_step(rec);
     if (!vtu_directory.empty() && rec.converged) sim.write_vtu(vtu_directory, ++index);

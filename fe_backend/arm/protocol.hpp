@@ -82,6 +82,9 @@ struct ProtocolOptions {
   bool predictor = false;
   // Activation changes are applied in this many pieces, each with its own equilibrium search.
   int activation_pieces = 8;
+  // A step whose force through some insertion exceeds this fails (run_protocol): about 20× the
+  // largest PCSA × σ_max.
+  double max_insertion_force_N = 1e4;
   // Called as each load step of run_protocol ends (progress of a long run).
   std::function<void(const StepRecord&)> after_step;
 };

@@ -27,7 +27,11 @@ struct State {
 struct SolverOptions {
   // Newton (KINSOL) stopping tests, per increment. Converged when
   // ||R||_inf <= max(residual_tolerance * R_ref, absolute_residual_tolerance), with R_ref the
-  // largest of ||R||_inf at the start of the increment and ||f_ext||_inf (N).
+  // largest of ||R||_inf at the start of the increment and ||f_ext||_inf (N). A prescribed jump
+  // (angle mode, displacement_scale) inflates R_ref with the forces of the jump before the
+  // neighbouring nodes follow; with stiff elements next to the moved nodes the relative test can
+  // then accept a state far from equilibrium. Set residual_tolerance = 0 for the absolute test
+  // alone where the force scale is known (the arm does).
   double residual_tolerance = 1e-8;
   double absolute_residual_tolerance = 1e-10;   // N
   double step_tolerance = 1e-12;                // scaled Newton step (relative to model size)
