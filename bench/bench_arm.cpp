@@ -1,13 +1,16 @@
-// bench_arm [coarse|medium|fine ...] [--prestretch an=..,...] [--pieces N] [--held] [--reuse] [--verbose]
+// bench_arm [coarse|medium|fine ...] [--prestretch an=..,...] [--pieces N] [--held] [--reuse]
+//           [--max-hinge-step DEG] [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
 // solves, peak RSS. Goals (issue 4): coarse <= 5 s on one core, medium <= 60 s, fine <= 1 h.
 // --pieces N: activation changes in N pieces (ProtocolOptions::activation_pieces); --held: no
 // free-hinge ramp first (ProtocolOptions::free_ramp = false); --reuse: factorizations reused as
-// MINRES preconditioners (SolverOptions::reuse_factorization).
+// MINRES preconditioners (SolverOptions::reuse_factorization); --max-hinge-step DEG: the Newton
+// steps' trust region on the elbow angle (SolverOptions::max_hinge_step; 0: off).
 #include <sys/resource.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -23,6 +26,7 @@ int main(int argc, char** argv) {
   std::string pre = "an=0.41137,bi=0.1574,ba=0.35413,br=0.19412,tr=0.4252";
   bool verbose = false, free_ramp = true, reuse = false;
   int pieces = arm::ProtocolOptions{}.activation_pieces;
+  double max_hinge_step_deg = arm::ProtocolOptions{}.solver.max_hinge_step * 180.0 / M_PI;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--prestretch" && i + 1 < argc) pre = argv[++i];
@@ -30,6 +34,7 @@ int main(int argc, char** argv) {
     else if (a == "--pieces" && i + 1 < argc) pieces = std::atoi(argv[++i]);
     else if (a == "--held") free_ramp = false;
     else if (a == "--reuse") reuse = true;
+    else if (a == "--max-hinge-step" && i + 1 < argc) max_hinge_step_deg = std::atof(argv[++i]);
     else levels.push_back(a);
   }
   if (levels.empty()) levels = {"coarse"};
@@ -46,6 +51,7 @@ int main(int argc, char** argv) {
       po.activation_pieces = pieces;
       po.free_ramp = free_ramp;
       po.solver.reuse_factorization = reuse;
+      po.solver.max_hinge_step = max_hinge_step_deg * M_PI / 180.0;
       const arm::ProtocolSummary s = arm::run_protocol(model, p, po);
       int newton = 0, solves = 0;
       for (const auto& st : s.steps) {

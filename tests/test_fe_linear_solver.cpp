@@ -204,3 +204,42 @@ TEST(FeLinearSolver, ReuseIsOffByDefault) {
   EXPECT_EQ(solver.factorizations(), 2);
   EXPECT_EQ(solver.reused_factors(), 0);
 }
+
+// The bounded step: against the dense solve with that entry moved to the right-hand side (the
+// other rows solved for x[row] = ±bound), and untouched where the plain solution is within bound.
+TEST(FeLinearSolver, BoundedEntrySolvesTheOtherRowsExactly) {
+  const UpperMatrix A = grid_laplacian(6, 0.2);
+  const Eigen::MatrixXd D = A.dense();
+  const Eigen::VectorXd b = random_vector(A.n, 7);
+  const Eigen::VectorXd plain = D.partialPivLu().solve(b);
+  const int row = 100;
+  CholmodSolver solver;
+  ASSERT_TRUE(solver.factorize(A));
+  for (const double bound : {0.5 * std::abs(plain[row]), 2.0 * std::abs(plain[row])}) {
+    Eigen::VectorXd x(A.n);
+    bool limited = true;
+    ASSERT_TRUE(solve_with_bounded_entry(solver, A.n, b.data(), x.data(), row, bound, &limited));
+    if (bound > std::abs(plain[row])) {
+      EXPECT_FALSE(limited);
+      EXPECT_LT((x - plain).norm() / plain.norm(), 1e-10);
+      continue;
+    }
+    EXPECT_TRUE(limited);
+    const double fixed = std::copysign(bound, plain[row]);
+    EXPECT_EQ(x[row], fixed);
+    // Reference: rows ≠ row of D x = b with x[row] = fixed, an independent dense solve.
+    std::vector<int> keep;
+    for (int i = 0; i < A.n; ++i)
+      if (i != row) keep.push_back(i);
+    Eigen::MatrixXd Dr(keep.size(), keep.size());
+    Eigen::VectorXd br(keep.size());
+    for (std::size_t i = 0; i < keep.size(); ++i) {
+      br[i] = b[keep[i]] - D(keep[i], row) * fixed;
+      for (std::size_t j = 0; j < keep.size(); ++j) Dr(i, j) = D(keep[i], keep[j]);
+    }
+    const Eigen::VectorXd xr = Dr.partialPivLu().solve(br);
+    double err = 0.0;
+    for (std::size_t i = 0; i < keep.size(); ++i) err = std::max(err, std::abs(x[keep[i]] - xr[i]));
+    EXPECT_LT(err, 1e-10 * xr.cwiseAbs().maxCoeff());
+  }
+}

@@ -273,6 +273,21 @@ TEST(FeSolver, RigidLeverMomentMatchesHandCalculation) {
   EXPECT_NEAR(s2.steps[1].hinge_angle, std::acos(0.6), 1e-9);
   EXPECT_NEAR(s2.steps[1].hinge_moment, M, 1e-12 * M);
   EXPECT_GT(s2.steps[1].fallback_factorizations, 0);
+  EXPECT_EQ(s2.steps[1].limited_hinge_steps, 0);
+
+  // The same turn (0.427 rad) in one increment with the hinge step bounded by 0.05 rad: every
+  // Newton step but the last turns the lever by exactly the bound, so at least 8 are bounded, and
+  // it ends at the same equilibrium.
+  p.steps[1].increments = 1;
+  SolverOptions bounded = options;
+  bounded.max_hinge_step = 0.05;
+  bounded.max_newton_iterations = 25;
+  const SolveSummary sb = solve(p, bounded);
+  ASSERT_TRUE(sb.converged) << sb.report();
+  EXPECT_NEAR(sb.steps[1].hinge_angle, std::acos(0.6), 1e-9);
+  EXPECT_GE(sb.steps[1].limited_hinge_steps, static_cast<int>((std::acos(0.6) - theta) / 0.05));
+  EXPECT_GT(sb.steps[1].newton_iterations, sb.steps[1].limited_hinge_steps);
+  p.steps[1].increments = 2;
 
   // A joint stop at θ_max = 0.3 (stiffness k) and a moment M' = 1.2 P L that the lever alone
   // cannot hold at any angle: the lever rests on the stop where P L cos θ + k (θ − 0.3) = M',
@@ -434,6 +449,36 @@ TEST(FeSolver, ReusedFactorizationsReachTheSameEquilibrium) {
   EXPECT_LE(r.newton_iterations, f.newton_iterations);
   const double u_max = fresh_state.displacement.cwiseAbs().maxCoeff();
   EXPECT_LT((reused_state.displacement - fresh_state.displacement).cwiseAbs().maxCoeff(), 1e-8 * u_max);
+}
+
+// An increment that runs out of Newton iterations names where its largest residual is left: a
+// node (free: not on the held end) and its region.
+TEST(FeSolver, FailedIncrementNamesItsLargestResidual) {
+  Problem p;
+  p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(10, 2, 2), 4, 1, 1);
+  p.regions = {solid_region()};
+  DirichletCondition fix;
+  fix.node_set = "xmin";
+  p.dirichlet = {fix};
+  set_traction_step(p, Eigen::Vector3d(0.0, -0.002, 0.0), FibreLoad{0.0, 0.0}, 1);
+  SolverOptions options;
+  options.max_newton_iterations = 1;
+  options.residual_tolerance = 1e-14;
+  options.absolute_residual_tolerance = 1e-14;
+  options.pseudo_transient = false;
+  options.retry_other_strategy = false;
+  options.min_increment = 0.5;
+  const SolveSummary s = solve(p, options);
+  ASSERT_FALSE(s.converged);
+  const std::string& m = s.steps[0].message;
+  EXPECT_NE(m.find("largest residual"), std::string::npos) << m;
+  EXPECT_NE(m.find("(region 'solid')"), std::string::npos) << m;
+  const auto at = m.find(" at node ");
+  ASSERT_NE(at, std::string::npos) << m;
+  const int node = std::stoi(m.substr(at + 9));
+  ASSERT_GE(node, 0);
+  ASSERT_LT(node, p.mesh.num_nodes());
+  EXPECT_GT(p.mesh.nodes(0, node), 0.0);   // a free node, not on the held end x = 0
 }
 
 TEST(FeSolver, AbsurdLoadEndsWithFailureReport) {

@@ -40,6 +40,7 @@ prestretch = 0.01
 [solver]
 residual_tolerance = 1e-9
 reuse_factorization = true
+max_hinge_step_deg = 2.5
 )";
 
 std::string error_of(const std::string& text) {
@@ -70,6 +71,7 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   EXPECT_DOUBLE_EQ(f.problem.steps[0].fibre.at("solid").prestretch, 0.01);
   EXPECT_DOUBLE_EQ(f.options.residual_tolerance, 1e-9);
   EXPECT_TRUE(f.options.reuse_factorization);
+  EXPECT_NEAR(f.options.max_hinge_step, 2.5 * M_PI / 180.0, 1e-15);
   const SolveSummary s = solve(f.problem, f.options);
   ASSERT_TRUE(s.converged) << s.report();
   // Total reaction balances the applied traction: 0.01 MPa on 2 x 2 mm².

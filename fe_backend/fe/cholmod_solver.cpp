@@ -416,4 +416,20 @@ bool CholmodSolver::solve(const double* b, double* x) {
   return false;
 }
 
+bool solve_with_bounded_entry(CholmodSolver& solver, long n, const double* b, double* x, int row,
+                              double bound, bool* limited) {
+  if (limited) *limited = false;
+  if (!solver.solve(b, x)) return false;
+  if (row < 0 || row >= n || !(bound > 0.0) || std::abs(x[row]) <= bound) return true;
+  Eigen::VectorXd e = Eigen::VectorXd::Zero(n), y(n);
+  e[row] = 1.0;
+  if (!solver.solve(e.data(), y.data()) || !y.allFinite() || y[row] == 0.0) return false;
+  const double target = std::copysign(bound, x[row]);
+  const double s = (target - x[row]) / y[row];
+  Eigen::Map<Eigen::VectorXd>(x, n) += s * y;
+  x[row] = target;   // exact, not up to rounding
+  if (limited) *limited = true;
+  return true;
+}
+
 }  // namespace prestretch::fe

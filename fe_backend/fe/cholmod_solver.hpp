@@ -103,4 +103,14 @@ class CholmodSolver {
   bool factor_smallest_shift(const UpperMatrix& M, double sigma0);
 };
 
+// The solution of A x = b (n equations, last factorization of `solver`) in every row but `row`,
+// with x[row] held to ±bound where the plain solution exceeds it: x = A⁻¹b + s A⁻¹e_row, s such
+// that x[row] = ±bound, which is exact in the other rows because A(A⁻¹e_row) = e_row. For a
+// Newton step it is the step of the other unknowns for a limited change of one: the hinge angle
+// of a forearm whose condensed stiffness is a few N·mm/deg (docs/fe.md §4). One more solve with
+// the factor at hand where the bound acts. *limited (optional) tells whether it did. Returns false
+// when a solve fails or A⁻¹ has no entry at (row, row).
+bool solve_with_bounded_entry(CholmodSolver& solver, long n, const double* b, double* x, int row,
+                              double bound, bool* limited = nullptr);
+
 }  // namespace prestretch::fe

@@ -337,7 +337,7 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
                      "min_increment", "max_increment", "growth_factor", "cutback_factor",
                      "line_search", "extrapolate", "verbose", "stagnation_iterations",
                      "pseudo_transient", "pseudo_transient_shift", "pseudo_transient_iterations",
-                     "pseudo_transient_sticky", "reuse_factorization"},
+                     "pseudo_transient_sticky", "reuse_factorization", "max_hinge_step_deg"},
                  "[solver]");
     SolverOptions& o = out.options;
     if (t.get("residual_tolerance")) o.residual_tolerance = r.positive(t, "residual_tolerance", "[solver]");
@@ -357,6 +357,8 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     if (o.stagnation_iterations < 0)
       r.fail(t.get("stagnation_iterations"), "[solver].stagnation_iterations must be >= 0 (0: off)");
     o.pseudo_transient = r.boolean(t, "pseudo_transient", o.pseudo_transient, "[solver]");
+    if (t.get("max_hinge_step_deg"))
+      o.max_hinge_step = r.positive(t, "max_hinge_step_deg", "[solver]") * M_PI / 180.0;
     o.pseudo_transient_sticky =
         r.boolean(t, "pseudo_transient_sticky", o.pseudo_transient_sticky, "[solver]");
     o.reuse_factorization = r.boolean(t, "reuse_factorization", o.reuse_factorization, "[solver]");

@@ -41,6 +41,9 @@ struct NewtonContext {
   std::string error;                    // last problem reported by a callback or by KINSOL
   int stagnation_iterations = 0;        // 0: no stagnation test
   double pseudo_shift = 0.0;            // δ0 of a pseudo-transient solve; 0: Newton
+  int theta_equation = -1;              // the hinge angle's equation, -1 without a hinge
+  double max_hinge_step = 0.0;          // rad, 0: off (SolverOptions::max_hinge_step)
+  int limited_hinge_steps = 0;
 };
 
 // True when the last `window` residual norms brought no new minimum below 0.9 × the best before.
@@ -145,7 +148,12 @@ int ls_solve(SUNLinearSolver S, SUNMatrix, N_Vector x, N_Vector b, realtype) {
   const int n0 = linear.factorizations();
   const long minres0 = linear.minres_iterations();
   const int damped0 = linear.damped_steps();
-  const bool ok = linear.solve(N_VGetArrayPointer_Serial(b), N_VGetArrayPointer_Serial(x));
+  const double hinge_bound = ctx->pseudo_shift > 0.0 ? 0.0 : ctx->max_hinge_step;
+  bool limited = false;
+  const bool ok = solve_with_bounded_entry(linear, N_VGetLength_Serial(b), N_VGetArrayPointer_Serial(b),
+                                           N_VGetArrayPointer_Serial(x), ctx->theta_equation,
+                                           hinge_bound, &limited);
+  if (limited) ++ctx->limited_hinge_steps;
   // A reused factor that no longer fits is replaced inside the solve: count that factorization
   // as one.
   const double refactor_seconds = linear.factorization_seconds() - f0;
@@ -169,6 +177,33 @@ void error_handler(int, const char*, const char*, char* msg, void* user_data) {
   ctx->error = ctx->error.empty() ? std::string(msg) : ctx->error + " (" + msg + ")";
 }
 
+// Where a failed increment left its largest residual: the node (and a region it belongs to) or
+// the hinge equation, so a user can find it in the VTU output.
+std::string largest_residual_location(const Assembler& assembler, const Eigen::VectorXd& R) {
+  if (R.size() == 0) return {};
+  Eigen::Index worst = 0;
+  const double r = R.cwiseAbs().maxCoeff(&worst);
+  std::ostringstream os;
+  os << "largest residual " << r << " N";
+  if (worst == assembler.theta_equation()) {
+    os << " in the hinge moment equation (N·mm)";
+    return os.str();
+  }
+  const Mesh& mesh = assembler.problem().mesh;
+  for (int a = 0; a < mesh.num_nodes(); ++a)
+    for (int c = 0; c < 3; ++c)
+      if (assembler.equation(a, c) == worst) {
+        os << " at node " << a;
+        for (int e = 0; e < mesh.num_tets(); ++e)
+          if (std::find(mesh.tets[e].begin(), mesh.tets[e].end(), a) != mesh.tets[e].end()) {
+            os << " (region '" << mesh.region_names[mesh.tet_region[e]] << "')";
+            break;
+          }
+        return os.str();
+      }
+  return os.str();
+}
+
 // One KINSOL solve (one load increment). RAII around the SUNDIALS objects.
 class NewtonSolver {
  public:
@@ -177,6 +212,8 @@ class NewtonSolver {
     ctx_.assembler = &assembler;
     ctx_.linear = &linear;
     ctx_.K = assembler.pattern();
+    ctx_.theta_equation = assembler.theta_equation();
+    ctx_.max_hinge_step = options.max_hinge_step;
     if (SUNContext_Create(nullptr, &sunctx_) != 0) throw std::runtime_error("SUNContext_Create");
     u_ = N_VNew_Serial(n_, sunctx_);
     uscale_ = N_VNew_Serial(n_, sunctx_);
@@ -278,7 +315,8 @@ class NewtonSolver {
         ok = r <= (flag == KIN_STEP_LT_STPTOL ? 10.0 : 1.0) * target * (1.0 + 1e-12);
         if (!ok) {
           std::ostringstream msg;
-          msg << "Newton stopped at ||R|| = " << r << " N > tolerance " << target << " N";
+          msg << "Newton stopped at ||R|| = " << r << " N > tolerance " << target << " N, "
+              << largest_residual_location(*ctx_.assembler, R);
           record.message = msg.str();
         }
       }
@@ -288,6 +326,10 @@ class NewtonSolver {
       record.message = std::string(flag_name ? flag_name : "KINSOL failure") +
                        (ctx_.error.empty() ? "" : ": " + ctx_.error);
       std::free(flag_name);
+      const auto t0 = Clock::now();
+      if (ctx_.assembler->residual(z_new, loads, R))
+        record.message += "; " + largest_residual_location(*ctx_.assembler, R);
+      ctx_.assembly_seconds += seconds_since(t0);
     }
     if (ok) z = z_new;
     record.converged = ok;
@@ -336,6 +378,7 @@ nlohmann::json StepSummary::to_json() const {
   j["minres_iterations"] = minres_iterations;
   j["pseudo_transient_increments"] = pseudo_transient_increments;
   j["damped_steps"] = damped_steps;
+  j["limited_hinge_steps"] = limited_hinge_steps;
   j["wall_seconds"] = wall_seconds;
   j["assembly_seconds"] = assembly_seconds;
   j["factorization_seconds"] = factorization_seconds;
@@ -436,7 +479,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
                  s0 = ctx.solve_seconds;
     const int nf0 = ctx.factorizations, fb0 = ctx.fallbacks, rf0 = ctx.reused_factors;
     const long mr0 = ctx.minres_iterations;
-    const int ds0 = ctx.damped_steps;
+    const int ds0 = ctx.damped_steps, lh0 = ctx.limited_hinge_steps;
 
     // Start values (a mode switch starts from the current θ and moment) and targets.
     LoadValues start = state.loads;
@@ -584,6 +627,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
     out.fallback_factorizations = ctx.fallbacks - fb0;
     out.minres_iterations = ctx.minres_iterations - mr0;
     out.damped_steps = ctx.damped_steps - ds0;
+    out.limited_hinge_steps = ctx.limited_hinge_steps - lh0;
     summary.steps.push_back(out);
     if (!out.converged) {
       summary.converged = false;

@@ -67,6 +67,13 @@ struct SolverOptions {
   // Solve a Newton tangent by MINRES preconditioned with the previous tangent's factor while that
   // converges in a few iterations, instead of factoring every tangent (CholmodOptions).
   bool reuse_factorization = false;
+  // Trust region on the hinge angle (rad; 0: off): a Newton step that would turn the hinge by
+  // more is replaced by the step of the other unknowns for a turn of exactly this much
+  // (solve_with_bounded_entry, one more back-substitution). A forearm held by soft muscle has a
+  // condensed stiffness of a few N·mm/deg against a gravity moment of thousands of N·mm, so the
+  // full Newton step on θ overshoots by tens of degrees and inverts elements. Newton attempts
+  // only; the pseudo-transient steps are damped already.
+  double max_hinge_step = 0.0;
   // Adaptive increments, as fractions of a step.
   double min_increment = 1e-4;
   double max_increment = 1.0;
@@ -99,6 +106,7 @@ struct StepSummary {
   long minres_iterations = 0;          // MINRES iterations those indefinite tangents took
   int pseudo_transient_increments = 0; // increments solved by pseudo-transient continuation
   int damped_steps = 0;                // stalled MINRES solves replaced by the shifted step
+  int limited_hinge_steps = 0;         // Newton steps held to max_hinge_step
   double wall_seconds = 0.0;
   double assembly_seconds = 0.0, factorization_seconds = 0.0, solve_seconds = 0.0;
   double max_displacement = 0.0;       // mm, over all nodes at the end of the step
