@@ -14,6 +14,7 @@
 
 #include "cli/commands.hpp"
 #include "doe/table.hpp"
+#include "fe_backend/arm/arm_backend.hpp"
 #include "fe_backend/arm/arm_files.hpp"
 #include "fe_backend/arm/arm_model.hpp"
 #include "fe_backend/arm/protocol.hpp"
@@ -24,7 +25,7 @@ namespace prestretch::cli {
 namespace {
 
 struct ArmArgs {
-  std::string mesh = "coarse", msh, out, vtu, prestretch, sequence = "table7";
+  std::string mesh = "coarse", msh, out, vtu, prestretch, sequence = "table7", options;
   double rtol = 0.0, atol = 0.0;
   bool quiet = false, verbose = false;
 };
@@ -37,7 +38,11 @@ arm::ArmModel load_model(const ArmArgs& a) {
 }
 
 arm::ProtocolOptions protocol_options(const ArmArgs& a) {
-  arm::ProtocolOptions o;
+  // The backend's option string (the keys a study file's `spec` takes), then the flags.
+  const arm::ArmBackendOptions parsed = arm::parse_arm_backend_options(a.options);
+  if (parsed.level != arm::MeshLevel::coarse || !parsed.mesh_file.empty())
+    throw std::invalid_argument("--options '" + a.options + "': give the mesh with --mesh or --msh");
+  arm::ProtocolOptions o = parsed.protocol;
   if (a.rtol > 0.0) o.solver.residual_tolerance = a.rtol;
   if (a.atol > 0.0) o.solver.absolute_residual_tolerance = a.atol;
   o.solver.verbose = a.verbose;   // one line per increment on stderr
@@ -102,12 +107,18 @@ void register_arm(CLI::App& app) {
     c->add_flag("--quiet", args->quiet, "no table on stdout, no progress on stderr");
     c->add_flag("--verbose", args->verbose, "one line per load increment on stderr");
   };
+  auto solver_options = [&](CLI::App* c) {
+    c->add_option("--options", args->options,
+                  "protocol options as in a study's arm spec: pieces=N, increments=N, contact_k=, "
+                  "max_hinge_step_deg=, no-contact, no-bands, no-muscle-contact");
+  };
   auto* mesh = arm->add_subcommand("mesh", "write the arm model (VTU) and its tet counts");
   common(mesh);
   mesh->callback([args] { run_mesh(*args); });
   auto* run = arm->add_subcommand("run", "one design point: LS-1 ... LS-7");
   common(run);
   run->add_option("--prestretch", args->prestretch, "an=..,bi=..,ba=..,br=..,tr=.. in [0.05, 0.45]")->required();
+  solver_options(run);
   run->add_option("--vtu", args->vtu, "directory for a VTU/PVD series (one file per load step)");
   run->add_option("--rtol", args->rtol, "Newton relative residual tolerance (default 0: absolute test only)")
       ->check(CLI::NonNegativeNumber);
@@ -117,6 +128,7 @@ void register_arm(CLI::App& app) {
   auto* sc = arm->add_subcommand("scenarios", "activation scenarios after LS-1 ... LS-3 (paper Table 7)");
   common(sc);
   sc->add_option("--prestretch", args->prestretch, "an=..,bi=..,ba=..,br=..,tr=..")->required();
+  solver_options(sc);
   sc->add_option("--sequence", args->sequence, "table7 or a CSV file (header: muscle keys)")->capture_default_str();
   sc->add_option("--rtol", args->rtol, "Newton relative residual tolerance (default 0: absolute test only)")
       ->check(CLI::NonNegativeNumber);

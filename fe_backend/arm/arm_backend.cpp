@@ -61,10 +61,14 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
     } else if (key == "contact_k") {
       o.protocol.contact_stiffness = number(key, value);
       if (!(o.protocol.contact_stiffness > 0)) throw std::invalid_argument("arm backend: contact_k must be > 0");
+    } else if (key == "max_hinge_step_deg") {
+      const double deg = number(key, value);
+      if (!(deg >= 0)) throw std::invalid_argument("arm backend: max_hinge_step_deg must be >= 0 (0: off)");
+      o.protocol.solver.max_hinge_step = deg * M_PI / 180.0;
     } else {
       throw std::invalid_argument("arm backend: unknown option '" + item +
                                   "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, pieces=, increments=, contact_k=, "
-                                  "no-contact, no-bands, no-muscle-contact)");
+                                  "max_hinge_step_deg=, no-contact, no-bands, no-muscle-contact)");
     }
     if (end >= s.size()) break;
   }
