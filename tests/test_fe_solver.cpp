@@ -451,15 +451,21 @@ TEST(FeSolver, ReusedFactorizationsReachTheSameEquilibrium) {
   EXPECT_LT((reused_state.displacement - fresh_state.displacement).cwiseAbs().maxCoeff(), 1e-8 * u_max);
 }
 
-// An increment that runs out of Newton iterations names where its largest residual is left: a
-// node (free: not on the held end) and its region.
-TEST(FeSolver, FailedIncrementNamesItsLargestResidual) {
+// A 10 × 2 × 2 mm bar of 4 × 1 × 1 cells, held at x = 0, for the failure reports.
+Problem held_small_bar() {
   Problem p;
   p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(10, 2, 2), 4, 1, 1);
   p.regions = {solid_region()};
   DirichletCondition fix;
   fix.node_set = "xmin";
   p.dirichlet = {fix};
+  return p;
+}
+
+// An increment that runs out of Newton iterations names where its largest residual is left: a
+// node (free: not on the held end) and its region.
+TEST(FeSolver, FailedIncrementNamesItsLargestResidual) {
+  Problem p = held_small_bar();
   set_traction_step(p, Eigen::Vector3d(0.0, -0.002, 0.0), FibreLoad{0.0, 0.0}, 1);
   SolverOptions options;
   options.max_newton_iterations = 1;
@@ -482,12 +488,7 @@ TEST(FeSolver, FailedIncrementNamesItsLargestResidual) {
 }
 
 TEST(FeSolver, AbsurdLoadEndsWithFailureReport) {
-  Problem p;
-  p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(10, 2, 2), 4, 1, 1);
-  p.regions = {solid_region()};
-  DirichletCondition fix;
-  fix.node_set = "xmin";
-  p.dirichlet = {fix};
+  Problem p = held_small_bar();
   Traction t;
   t.face_set = "xmax";
   t.traction = Eigen::Vector3d(-1e4, 0, 0);   // crushes the bar through itself
