@@ -55,10 +55,10 @@ fe::SolverOptions arm_solver_options() {
   fe::SolverOptions o;
   // Absolute test only. The relative one is measured against the residual where an increment
   // starts; in LS-2 that is the jump of the forearm-carried nodes into the stiff distal tendons
-  // (C4 = 25), up to 1e10 N at a corner of the box, and 1e-6 of it accepted a residual of
-  // kilonewtons: a brachioradialis tendon layer stretched to λ = 1.84 carrying 2.8e7 N
-  // (an .05 bi .45 ba .45 br .45 tr .05, docs/arm.md). The forces here are at most a few
-  // hundred N, so 20 mN is also about 1e-4 of the largest of them.
+  // (C4 = 25). At a corner of the box (an .05 bi .45 ba .45 br .45 tr .05, docs/arm.md) 1e-6 of
+  // it let LS-2 end about 2e6 N out of balance, with a brachioradialis tendon layer stretched to
+  // λ = 1.84 carrying 2.8e7 N. The forces here are at most a few hundred N, so 20 mN is also
+  // about 1e-4 of the largest of them.
   o.residual_tolerance = 0.0;
   o.absolute_residual_tolerance = 2e-2;
   o.max_newton_iterations = 15;

@@ -184,11 +184,12 @@ std::string largest_residual_location(const Assembler& assembler, const Eigen::V
   Eigen::Index worst = 0;
   const double r = R.cwiseAbs().maxCoeff(&worst);
   std::ostringstream os;
-  os << "largest residual " << r << " N";
+  os << "largest residual " << r;
   if (worst == assembler.theta_equation()) {
-    os << " in the hinge moment equation (N·mm)";
+    os << " N·mm in the hinge moment equation";
     return os.str();
   }
+  os << " N";
   const Mesh& mesh = assembler.problem().mesh;
   for (int a = 0; a < mesh.num_nodes(); ++a)
     for (int c = 0; c < 3; ++c)
