@@ -110,7 +110,7 @@ void register_arm(CLI::App& app) {
   auto solver_options = [&](CLI::App* c) {
     c->add_option("--options", args->options,
                   "protocol options as in a study's arm spec: pieces=N, increments=N, contact_k=, "
-                  "max_hinge_step_deg=, no-contact, no-bands, no-muscle-contact");
+                  "contact_smoothing=, max_hinge_step_deg=, no-contact, no-bands, no-muscle-contact");
   };
   auto* mesh = arm->add_subcommand("mesh", "write the arm model (VTU) and its tet counts");
   common(mesh);

@@ -193,7 +193,8 @@ TEST(ArmProtocol, BadInputIsRejectedBeforeAnySolve) {
 
 // A converged step whose insertion force is beyond what a muscle can carry ends the protocol
 // (the guard against spurious equilibria, ProtocolOptions::max_insertion_force_N). With a limit
-// below the stand-in's LS-1 forces it must fire there and name the muscle.
+// below the stand-in's LS-1 forces it must fire there and name the muscle; the point is then
+// retried once (ProtocolOptions::retry_contact_smoothing).
 TEST(ArmProtocol, ImplausibleInsertionForceFailsTheStep) {
   ProtocolOptions o = standin_options();
   ArmSimulation sim(standin(), {{"bi", 0.1}, {"tr", 0.1}}, o);
@@ -208,6 +209,12 @@ TEST(ArmProtocol, ImplausibleInsertionForceFailsTheStep) {
   EXPECT_NE(s.message.find("spurious equilibrium"), std::string::npos) << s.message;
   const std::string key = ls1.force_N.at("bi") > o.max_insertion_force_N ? "bi" : "tr";
   EXPECT_NE(s.message.find("the " + key + " insertion"), std::string::npos) << s.message;
+  // A failed point is run once more with the wider contact onset; this one fails again, and the
+  // summary keeps why the first attempt failed.
+  EXPECT_NE(s.first_attempt_failure.find("spurious equilibrium"), std::string::npos);
+  EXPECT_NE(s.report().find("retried with a wider contact onset"), std::string::npos);
+  o.retry_contact_smoothing = 0.0;
+  EXPECT_TRUE(run_protocol(standin(), {{"bi", 0.1}, {"tr", 0.1}}, o).first_attempt_failure.empty());
 }
 
 TEST(ArmProtocol, BandSpringsFollowEAOverL) {

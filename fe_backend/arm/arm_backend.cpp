@@ -61,6 +61,10 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
     } else if (key == "contact_k") {
       o.protocol.contact_stiffness = number(key, value);
       if (!(o.protocol.contact_stiffness > 0)) throw std::invalid_argument("arm backend: contact_k must be > 0");
+    } else if (key == "contact_smoothing") {
+      o.protocol.contact_smoothing = number(key, value);
+      if (!(o.protocol.contact_smoothing >= 0))
+        throw std::invalid_argument("arm backend: contact_smoothing must be >= 0 (mm)");
     } else if (key == "max_hinge_step_deg") {
       const double deg = number(key, value);
       if (!(deg >= 0)) throw std::invalid_argument("arm backend: max_hinge_step_deg must be >= 0 (0: off)");
@@ -68,7 +72,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
     } else {
       throw std::invalid_argument("arm backend: unknown option '" + item +
                                   "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, pieces=, increments=, contact_k=, "
-                                  "max_hinge_step_deg=, no-contact, no-bands, no-muscle-contact)");
+                                  "contact_smoothing=, max_hinge_step_deg=, no-contact, no-bands, no-muscle-contact)");
     }
     if (end >= s.size()) break;
   }

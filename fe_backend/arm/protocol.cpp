@@ -94,6 +94,7 @@ nlohmann::json ProtocolSummary::to_json() const {
                    {"num_nodes", num_nodes}, {"num_tets", num_tets},   {"num_equations", num_equations}};
   j["steps"] = nlohmann::json::array();
   for (const StepRecord& s : steps) j["steps"].push_back(s.to_json());
+  if (!first_attempt_failure.empty()) j["first_attempt_failure"] = first_attempt_failure;
   if (!converged) {
     j["failed_step"] = failed_step;
     j["message"] = message;
@@ -118,6 +119,8 @@ std::string ProtocolSummary::report() const {
     os << "\n";
     if (!s.message.empty()) os << "  " << s.message << "\n";
   }
+  if (!first_attempt_failure.empty())
+    os << "retried with a wider contact onset; the first attempt failed: " << first_attempt_failure << "\n";
   if (converged) {
     std::snprintf(line, sizeof line,
                   "Θ_ini %.2f  Θ_ls1 %.2f  M_E %.1f N·mm  Θ_ls3 %.2f  Θ_Ex %.2f  Θ_Fl %.2f\n"
@@ -693,8 +696,9 @@ void ArmSimulation::write_vtu(const std::string& directory, double time) {
   impl_->series->write(time, x, mesh.tets, data);
 }
 
-ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch,
-                             const ProtocolOptions& options, const std::string& vtu_directory) {
+namespace {
+ProtocolSummary run_protocol_once(const ArmModel& model, const Prestretch& prestretch,
+                                  const ProtocolOptions& options, const std::string& vtu_directory) {
   const auto t0 = Clock::now();
   ArmSimulation sim(model, prestretch, options);   // validates before any solve
   ProtocolSummary out;
@@ -755,6 +759,19 @@ ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch
   }
   out.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   return out;
+}
+}  // namespace
+
+ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch,
+                             const ProtocolOptions& options, const std::string& vtu_directory) {
+  ProtocolSummary first = run_protocol_once(model, prestretch, options, vtu_directory);
+  if (first.converged || !(options.retry_contact_smoothing > options.contact_smoothing)) return first;
+  ProtocolOptions wider = options;
+  wider.contact_smoothing = options.retry_contact_smoothing;
+  ProtocolSummary second = run_protocol_once(model, prestretch, wider, vtu_directory);
+  second.first_attempt_failure = first.failed_step + ": " + first.message;
+  second.wall_seconds += first.wall_seconds;
+  return second;
 }
 
 }  // namespace prestretch::arm

@@ -85,6 +85,11 @@ struct ProtocolOptions {
   // A step whose force through some insertion exceeds this fails (run_protocol): about 20× the
   // largest PCSA × σ_max.
   double max_insertion_force_N = 1e4;
+  // A design point that fails is run once more from the start with this rounded contact onset
+  // (mm; 0 or not above contact_smoothing: no retry). Node-on-muscle contact can leave Newton
+  // cycling between contact states with a narrow onset (docs/arm.md); a wider one smooths it at
+  // the price of a deeper penetration (0.14 mm at the DOE point where it was needed).
+  double retry_contact_smoothing = 0.1;
   // Called as each load step of run_protocol ends (progress of a long run).
   std::function<void(const StepRecord&)> after_step;
 };
@@ -114,7 +119,10 @@ struct ProtocolSummary {
   double flexion = 0, extension = 0, rom = 0, r = 0;
   std::vector<StepRecord> steps;
   int num_nodes = 0, num_tets = 0, num_equations = 0;
-  double wall_seconds = 0.0;
+  double wall_seconds = 0.0;                 // both attempts where it was retried
+  // Non-empty when this is the retry (ProtocolOptions::retry_contact_smoothing): the first
+  // attempt's failed step and reason.
+  std::string first_attempt_failure;
   nlohmann::json to_json() const;          // the `arm run` result keys
   std::string report() const;              // a table for the terminal
   // theta_*, M_E, flexion, extension, rom, r, F_<key>_ls4, F_<key>_ls6.
