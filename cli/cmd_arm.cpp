@@ -111,6 +111,10 @@ void register_arm(CLI::App& app) {
     c->add_option("--options", args->options,
                   "protocol options as in a study's arm spec: pieces=N, increments=N, contact_k=, "
                   "contact_smoothing=, max_hinge_step_deg=, no-contact, no-bands, no-muscle-contact");
+    c->add_option("--rtol", args->rtol, "Newton relative residual tolerance (default 0: absolute test only)")
+        ->check(CLI::NonNegativeNumber);
+    c->add_option("--atol", args->atol, "Newton absolute residual tolerance, N (default 0.02)")
+        ->check(CLI::Range(1e-9, 1e3));
   };
   auto* mesh = arm->add_subcommand("mesh", "write the arm model (VTU) and its tet counts");
   common(mesh);
@@ -120,20 +124,12 @@ void register_arm(CLI::App& app) {
   run->add_option("--prestretch", args->prestretch, "an=..,bi=..,ba=..,br=..,tr=.. in [0.05, 0.45]")->required();
   solver_options(run);
   run->add_option("--vtu", args->vtu, "directory for a VTU/PVD series (one file per load step)");
-  run->add_option("--rtol", args->rtol, "Newton relative residual tolerance (default 0: absolute test only)")
-      ->check(CLI::NonNegativeNumber);
-  run->add_option("--atol", args->atol, "Newton absolute residual tolerance, N (default 0.02)")
-      ->check(CLI::Range(1e-9, 1e3));
   run->callback([args] { run_arm(*args); });
   auto* sc = arm->add_subcommand("scenarios", "activation scenarios after LS-1 ... LS-3 (paper Table 7)");
   common(sc);
   sc->add_option("--prestretch", args->prestretch, "an=..,bi=..,ba=..,br=..,tr=..")->required();
   solver_options(sc);
   sc->add_option("--sequence", args->sequence, "table7 or a CSV file (header: muscle keys)")->capture_default_str();
-  sc->add_option("--rtol", args->rtol, "Newton relative residual tolerance (default 0: absolute test only)")
-      ->check(CLI::NonNegativeNumber);
-  sc->add_option("--atol", args->atol, "Newton absolute residual tolerance, N (default 0.02)")
-      ->check(CLI::Range(1e-9, 1e3));
   sc->callback([args] { run_scenarios(*args); });
 }
 

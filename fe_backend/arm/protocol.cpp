@@ -721,12 +721,12 @@ ProtocolSummary run_protocol_once(const ArmModel& model, const Prestretch& prest
     // active force is PCSA × σ_max ≈ 450 N (triceps), so a force above the limit is a spurious
     // equilibrium (a folded or overstretched tendon layer), not a result.
     for (const auto& [key, f] : rec.force_N) {
-      if (rec.converged && !(f <= options.max_insertion_force_N)) {
-        rec.converged = false;
-        rec.message = "spurious equilibrium: the force through the " + key + " insertion is " +
-                      fmt("%.4g", f) + " N, above the limit of " +
-                      fmt("%.4g", options.max_insertion_force_N) + " N (max_insertion_force_N)";
-      }
+      if (!rec.converged) break;
+      if (f <= options.max_insertion_force_N) continue;
+      rec.converged = false;
+      rec.message = "spurious equilibrium: the force through the " + key + " insertion is " +
+                    fmt("%.4g", f) + " N, above the limit of " +
+                    fmt("%.4g", options.max_insertion_force_N) + " N (max_insertion_force_N)";
     }
     out.steps.push_back(rec);
     if (options.after_step) options.after_step(rec);
