@@ -14,7 +14,7 @@ void register_study(CLI::App& app) {
   struct RunArgs {
     std::string file;
     int jobs = 0;
-    bool no_analysis = false, quiet = false, json = false;
+    bool no_analysis = false, retry_failed = false, quiet = false, json = false;
   };
   auto run_args = std::make_shared<RunArgs>();
   auto* run = study->add_subcommand("run", "evaluate all pending points (resuming), then fit, optimize, verify, report");
@@ -22,6 +22,8 @@ void register_study(CLI::App& app) {
   run->add_option("-j,--jobs", run_args->jobs, "worker threads (default: run.jobs of the file, else the cores)")
       ->check(CLI::Range(0, 4096));
   run->add_flag("--no-analysis", run_args->no_analysis, "only evaluate the design; no fit, verification or report");
+  run->add_flag("--retry-failed", run_args->retry_failed,
+                "give points that failed with all their attempts used run.max_attempts more");
   run->add_flag("-q,--quiet", run_args->quiet, "no progress output");
   run->add_flag("--json", run_args->json, "print the run summary as JSON");
   run->callback([run_args]() {
@@ -29,6 +31,7 @@ void register_study(CLI::App& app) {
     study::RunOptions options;
     options.jobs = run_args->jobs;
     options.analysis = !run_args->no_analysis;
+    options.retry_failed = run_args->retry_failed;
     options.progress = run_args->quiet ? 0 : -1;
     const auto summary = study::run_study(def, options);
     if (summary.worker) return;  // an MPI worker rank: rank 0 reports

@@ -294,7 +294,7 @@ Analysis run_verification(Store& store, const PreparedStudy& study, int jobs, co
         rec = store.find("verify", k);
       }
       if (rec->status != PointStatus::done) {
-        if (rec->status == PointStatus::pending || rec->status == PointStatus::running || rec->attempts < max_attempts)
+        if (runnable(*rec, max_attempts, options.retry_failed))
           evaluated += evaluate_points(store, study, {rec->id}, jobs, options).evaluated;
         rec = store.find("verify", k);
       }
@@ -323,8 +323,7 @@ Analysis run_verification(Store& store, const PreparedStudy& study, int jobs, co
           store.add_points("rerun", {near[r].second->values}, static_cast<int>(r));
           rec = store.find("rerun", static_cast<int>(r));
         }
-        if (rec->status == PointStatus::pending || (rec->status == PointStatus::failed && rec->attempts < max_attempts))
-          ids.push_back(rec->id);
+        if (runnable(*rec, max_attempts, options.retry_failed)) ids.push_back(rec->id);
       }
       evaluated += evaluate_points(store, study, ids, jobs, options).evaluated;
     }

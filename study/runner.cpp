@@ -284,11 +284,12 @@ EvaluationSummary evaluate_points(Store& store, const PreparedStudy& study, cons
     struct Item {
       std::int64_t id;
       NamedValues values;
-      int attempts;
+      int attempts, limit;
     };
     std::deque<Item> queue;
     for (const auto id : ids)
-      if (const auto rec = store.point(id)) queue.push_back({rec->id, rec->values, rec->attempts});
+      if (const auto rec = store.point(id))
+        queue.push_back({rec->id, rec->values, rec->attempts, attempt_limit(*rec, max_attempts, options.retry_failed)});
     std::vector<int> idle;
     for (int w = options.cluster->size() - 1; w >= 1; --w) idle.push_back(w);
     std::map<std::int64_t, Item> in_flight;
@@ -313,7 +314,7 @@ EvaluationSummary evaluate_points(Store& store, const PreparedStudy& study, cons
       store.finish(item.id, result.evaluation, result.host);
       ++evaluated;
       const bool ok = result.evaluation.status == fe_backend::Status::ok;
-      const bool last = ok || item.attempts >= max_attempts;
+      const bool last = ok || item.attempts >= item.limit;
       progress.finished(item.id, result.evaluation, item.attempts, last);
       if (ok) ++done;
       else if (last) ++failed;
@@ -334,6 +335,7 @@ EvaluationSummary evaluate_points(Store& store, const PreparedStudy& study, cons
         const auto rec = store.point(ids[i]);
         if (!rec) continue;
         int attempt = rec->attempts;
+        const int limit = attempt_limit(*rec, max_attempts, options.retry_failed);
         for (;;) {
           store.mark_running(rec->id, host);
           ++attempt;
@@ -348,7 +350,7 @@ EvaluationSummary evaluate_points(Store& store, const PreparedStudy& study, cons
           store.finish(rec->id, ev, host);
           ++evaluated;
           const bool ok = ev.status == fe_backend::Status::ok;
-          const bool last = ok || attempt >= max_attempts;
+          const bool last = ok || attempt >= limit;
           progress.finished(rec->id, ev, attempt, last);
           if (ok) ++done;
           if (last) {
@@ -376,11 +378,22 @@ EvaluationSummary evaluate_points(Store& store, const PreparedStudy& study, cons
   return summary;
 }
 
-std::vector<std::int64_t> runnable_ids(const Store& store, int max_attempts) {
+int attempt_limit(const PointRecord& point, int max_attempts, bool retry_failed) {
+  max_attempts = std::max(1, max_attempts);
+  if (retry_failed && point.status == PointStatus::failed && point.attempts >= max_attempts)
+    return point.attempts + max_attempts;
+  return max_attempts;
+}
+
+bool runnable(const PointRecord& point, int max_attempts, bool retry_failed) {
+  if (point.status == PointStatus::pending || point.status == PointStatus::running) return true;
+  return point.status == PointStatus::failed && point.attempts < attempt_limit(point, max_attempts, retry_failed);
+}
+
+std::vector<std::int64_t> runnable_ids(const Store& store, int max_attempts, bool retry_failed) {
   std::vector<std::int64_t> ids;
   for (const auto& p : store.points())
-    if (p.status == PointStatus::pending || (p.status == PointStatus::failed && p.attempts < max_attempts))
-      ids.push_back(p.id);
+    if (runnable(p, max_attempts, retry_failed)) ids.push_back(p.id);
   return ids;
 }
 
@@ -427,7 +440,7 @@ RunSummary run_study(const StudyDefinition& definition, const RunOptions& run_op
   if (cluster->distributed()) jobs = cluster->size() - 1;
   summary.jobs = jobs;
   summary.ranks = cluster->size();
-  const auto ids = runnable_ids(store, def.run.max_attempts);
+  const auto ids = runnable_ids(store, def.run.max_attempts, options.retry_failed);
   std::ostream& log = options.log ? *options.log : std::cerr;
   if (options.progress != 0 && !ids.empty())
     log << "study " << def.name << ": evaluating " << ids.size() << " points with " << jobs

@@ -2,7 +2,8 @@
 // Running a study: the design goes into the database once, then every pending point is evaluated
 // by N worker threads, each with its own Backend instance, and committed as it completes. A rerun
 // resumes: done points are never recomputed, points left "running" by a killed run are redone,
-// failed points are retried while they have attempts left (run.max_attempts).
+// failed points are retried while they have attempts left (run.max_attempts); with
+// RunOptions::retry_failed a point that has used them all gets run.max_attempts more.
 //
 // After the evaluations (unless RunOptions::analysis is false) the verification loop runs
 // (study/analysis.hpp): fit, optimize on the metamodel, evaluate the optimum with the backend,
@@ -31,6 +32,9 @@ struct RunOptions {
   std::ostream* log = nullptr;  // where progress goes (default std::cerr)
   // Set by run_study under mpirun: evaluations go to the worker ranks instead of local threads.
   Cluster* cluster = nullptr;
+  // Failed points with no attempts left get run.max_attempts more (after the backend or its
+  // options have changed). The attempts already made stay counted.
+  bool retry_failed = false;
 };
 
 struct EvaluationSummary {
@@ -66,8 +70,16 @@ PreparedStudy prepare(const StudyDefinition& definition);
 EvaluationSummary evaluate_points(Store& store, const PreparedStudy& study, const std::vector<std::int64_t>& ids,
                                   int jobs, const RunOptions& options);
 
-// Ids of the points to evaluate: pending, or failed with attempts left.
-std::vector<std::int64_t> runnable_ids(const Store& store, int max_attempts);
+// How many attempts a point may have used when its next one ends: run.max_attempts, or that
+// many more than it has used when retry_failed reopens a point that failed for good.
+int attempt_limit(const PointRecord& point, int max_attempts, bool retry_failed);
+
+// Whether the point is to be evaluated: pending, left running by a killed run, or failed with
+// attempts left under attempt_limit.
+bool runnable(const PointRecord& point, int max_attempts, bool retry_failed = false);
+
+// Ids of the points to evaluate (runnable, above).
+std::vector<std::int64_t> runnable_ids(const Store& store, int max_attempts, bool retry_failed = false);
 
 // The whole `prestretch study run`. Throws (before any evaluation) on a bad study, an output dir
 // that cannot be written, a database of another study or a locked one.

@@ -196,6 +196,25 @@ TEST(StudyEndToEnd, FailedPointsAreRetriedRecordedAndExcluded) {
   EXPECT_TRUE(a.verified);
   const std::string failed_csv = slurp(dir / "out" / "report" / "failed.csv");
   EXPECT_NE(failed_csv.find("exit status 2"), std::string::npos);
+
+  // The solver is mended. A plain rerun leaves the failed points alone (no attempts left);
+  // --retry-failed gives each of them max_attempts more, and they succeed at the first.
+  std::ofstream(dir / "solver.sh") << "x=$(cat x.txt)\n"
+                                      "awk -v x=\"$x\" 'BEGIN{printf \"y = %.17g\\n\", 3*x+1}' > responses.txt\n";
+  options.analysis = false;
+  EXPECT_EQ(study::run_study(def, options).evaluated, 0);
+  options.retry_failed = true;
+  EXPECT_EQ(study::run_study(def, options).evaluated, failed);
+  int reopened = 0;
+  for (const auto& p : study::Store::open_existing(dir / "out").points())
+    if (p.stage == "doe" && p.values.at("x") > 0.8) {
+      EXPECT_EQ(p.status, study::PointStatus::done);
+      EXPECT_EQ(p.attempts, 3);
+      EXPECT_DOUBLE_EQ(p.responses.at("y"), 3 * p.values.at("x") + 1);
+      ++reopened;
+    }
+  EXPECT_EQ(reopened, failed);
+  EXPECT_EQ(study::run_study(def, options).evaluated, 0);  // nothing is left to retry
   fs::remove_all(dir);
 }
 
