@@ -2,13 +2,15 @@
 //           [--max-hinge-step DEG] [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
-// solves, peak RSS. Goals (issue 4): coarse <= 5 s on one core, medium <= 60 s, fine <= 1 h.
+// solves, peak RSS, and the time per Newton iteration split into assembly, factorization and
+// solve. Goals (issue 4): coarse <= 5 s on one core, medium <= 60 s, fine <= 1 h.
 // --pieces N: activation changes in N pieces (ProtocolOptions::activation_pieces); --held: no
 // free-hinge ramp first (ProtocolOptions::free_ramp = false); --reuse: factorizations reused as
 // MINRES preconditioners (SolverOptions::reuse_factorization); --max-hinge-step DEG: the Newton
 // steps' trust region on the elbow angle (SolverOptions::max_hinge_step; 0: off).
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -54,9 +56,13 @@ int main(int argc, char** argv) {
       po.solver.max_hinge_step = max_hinge_step_deg * M_PI / 180.0;
       const arm::ProtocolSummary s = arm::run_protocol(model, p, po);
       int newton = 0, solves = 0;
+      double assembly = 0, factorization = 0, solve = 0;
       for (const auto& st : s.steps) {
         newton += st.newton_iterations;
         solves += st.angle_solves;
+        assembly += st.assembly_seconds;
+        factorization += st.factorization_seconds;
+        solve += st.solve_seconds;
       }
       rusage ru{};
       getrusage(RUSAGE_SELF, &ru);
@@ -65,6 +71,14 @@ int main(int argc, char** argv) {
                   "FE solves %d  converged %s  peak RSS %.1f MB\n",
                   level.c_str(), s.num_tets, s.num_equations, build_s, s.wall_seconds, newton, solves,
                   s.converged ? "yes" : "NO", ru.ru_maxrss / 1024.0);
+      // Where the time goes; the rest of the protocol time is contact search, penetration
+      // reports, insertion forces and the bookkeeping between solves.
+      const double per = 1.0 / std::max(1, newton);
+      std::printf("bench_arm %-6s per Newton iteration: assembly %.4f s  factorization %.4f s  solve %.4f s  "
+                  "other %.4f s (totals %.1f / %.1f / %.1f / %.1f s)\n",
+                  level.c_str(), assembly * per, factorization * per, solve * per,
+                  (s.wall_seconds - assembly - factorization - solve) * per, assembly, factorization, solve,
+                  s.wall_seconds - assembly - factorization - solve);
     }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_arm: %s\n", e.what());

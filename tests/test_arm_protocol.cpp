@@ -136,7 +136,13 @@ TEST(ArmProtocol, PassiveStepsHoldThetaIniAndGravityExtends) {
   EXPECT_NE(p.ls1.theta_deg, 62.1);
   // Gravity alone (humerus vertical, forearm below the horizontal) extends the elbow.
   EXPECT_LT(p.ls3.theta_deg, 62.1 - 0.05);
-  for (const StepRecord* r : {&p.ls1, &p.ls2, &p.ls3}) EXPECT_LT(r->max_penetration_mm, 0.2) << r->name;
+  for (const StepRecord* r : {&p.ls1, &p.ls2, &p.ls3}) {
+    EXPECT_LT(r->max_penetration_mm, 0.2) << r->name;
+    // The FE solver's time split is carried over and is a part of the step's wall time.
+    EXPECT_GT(r->assembly_seconds, 0.0) << r->name;
+    EXPECT_GT(r->factorization_seconds, 0.0) << r->name;
+    EXPECT_LE(r->assembly_seconds + r->factorization_seconds + r->solve_seconds, r->wall_seconds) << r->name;
+  }
 }
 
 TEST(ArmProtocol, FlexorsFlexExtensorsExtendAntagonistStretched) {

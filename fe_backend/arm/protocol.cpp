@@ -77,7 +77,10 @@ nlohmann::json StepRecord::to_json() const {
                    {"failed_increments", failed_increments},
                    {"max_penetration_mm", max_penetration_mm},
                    {"angle_solves", angle_solves},
-                   {"wall_seconds", wall_seconds}};
+                   {"wall_seconds", wall_seconds},
+                   {"assembly_seconds", assembly_seconds},
+                   {"factorization_seconds", factorization_seconds},
+                   {"solve_seconds", solve_seconds}};
   if (!deepest_contact.empty()) j["deepest_contact"] = deepest_contact;
   j["max_muscle_penetration_mm"] = max_muscle_penetration_mm;
   j["muscle_nodes_in_contact"] = muscle_nodes_in_contact;
@@ -418,6 +421,9 @@ StepRecord ArmSimulation::run(fe::LoadStep step) {
   const fe::StepSummary& s = summary.steps.at(0);
   rec.converged = s.converged;
   rec.newton_iterations = s.newton_iterations;
+  rec.assembly_seconds = s.assembly_seconds;
+  rec.factorization_seconds = s.factorization_seconds;
+  rec.solve_seconds = s.solve_seconds;
   rec.increments = s.increments;
   rec.failed_increments = s.failed_increments;
   rec.message = s.message;
@@ -443,10 +449,18 @@ double ArmSimulation::stop_moment(double theta) const {
 }
 
 namespace {
-void accumulate(StepRecord& total, const StepRecord& part) {
+// The work of `part` counted into `total`, whether part converged or not.
+void add_work(StepRecord& total, const StepRecord& part) {
   total.newton_iterations += part.newton_iterations;
-  total.increments += part.increments;
   total.failed_increments += part.failed_increments;
+  total.assembly_seconds += part.assembly_seconds;
+  total.factorization_seconds += part.factorization_seconds;
+  total.solve_seconds += part.solve_seconds;
+}
+
+void accumulate(StepRecord& total, const StepRecord& part) {
+  add_work(total, part);
+  total.increments += part.increments;
   total.angle_solves += 1;
   if (part.max_penetration_mm > total.max_penetration_mm) {
     total.max_penetration_mm = part.max_penetration_mm;
@@ -486,8 +500,7 @@ StepRecord ArmSimulation::equilibrium(fe::LoadStep loads, double moment) {
       accumulate(total, part);
       return true;
     }
-    total.newton_iterations += part.newton_iterations;
-    total.failed_increments += part.failed_increments;
+    add_work(total, part);
     impl_->state = before;
     return false;
   };

@@ -108,6 +108,8 @@ struct StepRecord {
   int muscle_nodes_in_contact = 0;               // most nodes in muscle–muscle contact at once
   std::string deepest_muscle_contact;            // "slave/master" muscles of the deepest one
   double wall_seconds = 0.0;
+  // Parts of wall_seconds spent in the FE solver, failed attempts included (fe::StepSummary).
+  double assembly_seconds = 0.0, factorization_seconds = 0.0, solve_seconds = 0.0;
   std::string message;                           // failure report
   nlohmann::json to_json() const;
 };
