@@ -573,10 +573,19 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
       record.newton_iterations = spent;
       if (!ok) record.message = failures;
       out.newton_iterations += record.newton_iterations;
-      if (options.verbose)
-        std::fprintf(stderr, "  %s: load %.4f, %d Newton iterations, %s %s (step %.1f s)\n",
+      if (options.verbose) {
+        // The residual norms of the attempt that ended the increment show whether Newton
+        // converged quadratically or crawled to the tolerance.
+        std::string norms;
+        char buf[32];
+        for (const double r : record.residual_norms) {
+          std::snprintf(buf, sizeof buf, " %.2g", r);
+          norms += buf;
+        }
+        std::fprintf(stderr, "  %s: load %.4f, %d Newton iterations, %s %s (step %.1f s); |R| (N):%s\n",
                      out.name.c_str(), next, record.newton_iterations, ok ? "converged" : "FAILED",
-                     record.message.c_str(), seconds_since(t_step));
+                     record.message.c_str(), seconds_since(t_step), norms.c_str());
+      }
       out.history.push_back(record);
       if (ok) {
         z_previous = z_last;
