@@ -29,6 +29,7 @@ int main(int argc, char** argv) {
   bool verbose = false, free_ramp = true, reuse = false;
   int pieces = arm::ProtocolOptions{}.activation_pieces;
   double max_hinge_step_deg = arm::ProtocolOptions{}.solver.max_hinge_step * 180.0 / M_PI;
+  double pt_decay = arm::ProtocolOptions{}.solver.pseudo_transient_decay;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--prestretch" && i + 1 < argc) pre = argv[++i];
@@ -37,6 +38,7 @@ int main(int argc, char** argv) {
     else if (a == "--held") free_ramp = false;
     else if (a == "--reuse") reuse = true;
     else if (a == "--max-hinge-step" && i + 1 < argc) max_hinge_step_deg = std::atof(argv[++i]);
+    else if (a == "--pt-decay" && i + 1 < argc) pt_decay = std::atof(argv[++i]);
     else levels.push_back(a);
   }
   if (levels.empty()) levels = {"coarse"};
@@ -54,6 +56,7 @@ int main(int argc, char** argv) {
       po.free_ramp = free_ramp;
       po.solver.reuse_factorization = reuse;
       po.solver.max_hinge_step = max_hinge_step_deg * M_PI / 180.0;
+      po.solver.pseudo_transient_decay = pt_decay;
       const arm::ProtocolSummary s = arm::run_protocol(model, p, po);
       int newton = 0, solves = 0;
       double assembly = 0, factorization = 0, solve = 0;

@@ -7,6 +7,8 @@
 //   bench_fe --isotonic ...   the insertion free (default: both tendon ends held, isometric)
 //   bench_fe --reuse ...      reuse factorizations as MINRES preconditioners
 //                             (SolverOptions::reuse_factorization)
+//   bench_fe --pt-decay D ... the pseudo-transient shift's decay per iteration
+//                             (SolverOptions::pseudo_transient_decay)
 //   BENCH_FE_VERBOSE=1 bench_fe ...   also one line per increment on stderr
 // Isometric (both ends held): the wide belly pulls its narrow ends onto the descending limb of the
 // active force–length curve (λ_s up to 1.55 at 25k tets), where the fibre law loses stability
@@ -79,6 +81,7 @@ Problem spindle_problem(double refinement, bool isometric) {
 int main(int argc, char** argv) {
   std::vector<double> targets;
   bool isometric = true, reuse = false;
+  double pt_decay = SolverOptions{}.pseudo_transient_decay;
   for (int i = 1; i < argc; ++i) {
     if (std::string(argv[i]) == "--isotonic") {
       isometric = false;
@@ -88,9 +91,13 @@ int main(int argc, char** argv) {
       reuse = true;
       continue;
     }
+    if (std::string(argv[i]) == "--pt-decay" && i + 1 < argc) {
+      pt_decay = std::atof(argv[++i]);
+      continue;
+    }
     const double n = std::atof(argv[i]);
     if (!(n >= 100)) {
-      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic or --reuse\n", argv[i]);
+      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic, --reuse or --pt-decay D\n", argv[i]);
       return 2;
     }
     targets.push_back(n);
@@ -112,6 +119,7 @@ int main(int argc, char** argv) {
     SolverOptions options;
     options.growth_factor = 1.0;   // the ramp stays at its 10 increments
     options.reuse_factorization = reuse;
+    options.pseudo_transient_decay = pt_decay;
     options.verbose = std::getenv("BENCH_FE_VERBOSE") != nullptr;   // one line per increment
     const auto t0 = std::chrono::steady_clock::now();
     const double cpu0 = cpu_seconds();

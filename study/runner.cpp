@@ -443,9 +443,9 @@ RunSummary run_study(const StudyDefinition& definition, const RunOptions& run_op
   const auto ids = runnable_ids(store, def.run.max_attempts, options.retry_failed);
   std::ostream& log = options.log ? *options.log : std::cerr;
   if (options.progress != 0 && !ids.empty())
-    log << "study " << def.name << ": evaluating " << ids.size() << " points with " << jobs
-        << (cluster->distributed() ? " MPI worker rank" : " worker") << (jobs > 1 ? "s" : "") << (summary.interrupted ? " (" + std::to_string(summary.interrupted) + " interrupted, redone)" : "")
-        << "\n";
+    log << "study " << def.name << ": evaluating " << ids.size() << (ids.size() == 1 ? " point" : " points")
+        << " with " << jobs << (cluster->distributed() ? " MPI worker rank" : " worker") << (jobs > 1 ? "s" : "")
+        << (summary.interrupted ? " (" + std::to_string(summary.interrupted) + " interrupted, redone)" : "") << "\n";
   summary.evaluated = evaluate_points(store, study, ids, jobs, options).evaluated;
   if (options.analysis) {
     const auto analysis = run_verification(store, study, jobs, options);

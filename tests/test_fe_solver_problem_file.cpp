@@ -41,6 +41,7 @@ prestretch = 0.01
 residual_tolerance = 1e-9
 reuse_factorization = true
 max_hinge_step_deg = 2.5
+pseudo_transient_decay = 0.8
 )";
 
 std::string error_of(const std::string& text) {
@@ -72,6 +73,7 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   EXPECT_DOUBLE_EQ(f.options.residual_tolerance, 1e-9);
   EXPECT_TRUE(f.options.reuse_factorization);
   EXPECT_NEAR(f.options.max_hinge_step, 2.5 * M_PI / 180.0, 1e-15);
+  EXPECT_DOUBLE_EQ(f.options.pseudo_transient_decay, 0.8);
   const SolveSummary s = solve(f.problem, f.options);
   ASSERT_TRUE(s.converged) << s.report();
   // Total reaction balances the applied traction: 0.01 MPa on 2 x 2 mm².
@@ -113,6 +115,9 @@ TEST(FeProblemFile, OtherBadInput) {
   EXPECT_NE(error_of(replace(kValid, "preset = \"tendon\"", "preset = \"bone\"")).find("preset"),
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "[[step]]", "[[step]]\nhinge_moment = 3.0")).find("hinge"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "pseudo_transient_decay = 0.8", "pseudo_transient_decay = 1.5"))
+                .find("pseudo_transient_decay must be in (0, 1]"),
             std::string::npos);
   EXPECT_NE(error_of("[mesh\n").find("p.toml:1"), std::string::npos);   // TOML syntax
   EXPECT_NE(error_of(replace(kValid, "generator = \"box\"", "file = \"missing.msh\"\nx = 1"))

@@ -69,10 +69,14 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       const double deg = number(key, value);
       if (!(deg >= 0)) throw std::invalid_argument("arm backend: max_hinge_step_deg must be >= 0 (0: off)");
       o.protocol.solver.max_hinge_step = deg * M_PI / 180.0;
+    } else if (key == "pt_decay") {
+      o.protocol.solver.pseudo_transient_decay = number(key, value);
+      if (!(o.protocol.solver.pseudo_transient_decay > 0 && o.protocol.solver.pseudo_transient_decay <= 1))
+        throw std::invalid_argument("arm backend: pt_decay must be in (0, 1] (1: off)");
     } else {
       throw std::invalid_argument("arm backend: unknown option '" + item +
                                   "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, pieces=, increments=, contact_k=, "
-                                  "contact_smoothing=, max_hinge_step_deg=, no-contact, no-bands, no-muscle-contact)");
+                                  "contact_smoothing=, max_hinge_step_deg=, pt_decay=, no-contact, no-bands, no-muscle-contact)");
     }
     if (end >= s.size()) break;
   }

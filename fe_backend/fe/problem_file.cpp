@@ -337,7 +337,8 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
                      "min_increment", "max_increment", "growth_factor", "cutback_factor",
                      "line_search", "extrapolate", "verbose", "stagnation_iterations",
                      "pseudo_transient", "pseudo_transient_shift", "pseudo_transient_iterations",
-                     "pseudo_transient_sticky", "reuse_factorization", "max_hinge_step_deg"},
+                     "pseudo_transient_sticky", "pseudo_transient_decay", "reuse_factorization",
+                     "max_hinge_step_deg"},
                  "[solver]");
     SolverOptions& o = out.options;
     if (t.get("residual_tolerance")) o.residual_tolerance = r.positive(t, "residual_tolerance", "[solver]");
@@ -368,6 +369,11 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
         r.integer(t, "pseudo_transient_iterations", o.pseudo_transient_iterations, "[solver]");
     if (o.pseudo_transient_iterations < 1)
       r.fail(t.get("pseudo_transient_iterations"), "[solver].pseudo_transient_iterations must be >= 1");
+    if (t.get("pseudo_transient_decay")) {
+      o.pseudo_transient_decay = r.positive(t, "pseudo_transient_decay", "[solver]");
+      if (o.pseudo_transient_decay > 1.0)
+        r.fail(t.get("pseudo_transient_decay"), "[solver].pseudo_transient_decay must be in (0, 1]");
+    }
   }
   try {
     validate(p);

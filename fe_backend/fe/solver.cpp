@@ -41,6 +41,7 @@ struct NewtonContext {
   std::string error;                    // last problem reported by a callback or by KINSOL
   int stagnation_iterations = 0;        // 0: no stagnation test
   double pseudo_shift = 0.0;            // δ0 of a pseudo-transient solve; 0: Newton
+  double pseudo_decay = 1.0;            // SolverOptions::pseudo_transient_decay
   int theta_equation = -1;              // the hinge angle's equation, -1 without a hinge
   double max_hinge_step = 0.0;          // rad, 0: off (SolverOptions::max_hinge_step)
   int limited_hinge_steps = 0;
@@ -126,7 +127,8 @@ int ls_setup(SUNLinearSolver S, SUNMatrix) {
     // incompressible tissue makes every other residual large, see SolverOptions::line_search).
     const std::vector<double>& r = ctx->residual_norms;
     const double ratio = *std::min_element(r.begin(), r.end()) / std::max(r.front(), 1e-300);
-    ok = linear.factorize_shifted(ctx->K, ctx->pseudo_shift * ratio);
+    const double decay = std::pow(ctx->pseudo_decay, static_cast<double>(r.size()) - 1.0);
+    ok = linear.factorize_shifted(ctx->K, ctx->pseudo_shift * ratio * decay);
   } else {
     ok = linear.factorize(ctx->K);
   }
@@ -270,6 +272,7 @@ class NewtonSolver {
              ResidualDetails& details, bool line_search, bool pseudo_transient = false) {
     ctx_.loads = loads;
     ctx_.pseudo_shift = pseudo_transient ? options_.pseudo_transient_shift : 0.0;
+    ctx_.pseudo_decay = options_.pseudo_transient_decay;
     // The pseudo-transient iteration may pass through a long stretch without progress (the snap).
     ctx_.stagnation_iterations = pseudo_transient ? 0 : options_.stagnation_iterations;
     KINSetNumMaxIters(kmem_, pseudo_transient ? options_.pseudo_transient_iterations

@@ -61,6 +61,9 @@ struct SolverOptions {
   bool pseudo_transient = true;
   double pseudo_transient_shift = 1e-3;     // δ0
   int pseudo_transient_iterations = 80;
+  // δ is multiplied by this once per iteration as well (1: off). Where an increment starts close
+  // to equilibrium, ‖R‖/‖R_0‖ stays near 1 and the damped iteration converges linearly.
+  double pseudo_transient_decay = 1.0;
   // After an increment that needed it, the step's later increments try it first. Off by default:
   // on the coarse arm it made one design point slower (112.6 s against 100.8 s, docs/fe.md §4).
   bool pseudo_transient_sticky = false;
