@@ -32,6 +32,7 @@ find_package(SQLite3 REQUIRED)
 find_package(SUNDIALS REQUIRED COMPONENTS kinsol nvecserial)
 find_package(CHOLMOD REQUIRED)   # cmake/FindCHOLMOD.cmake, linked against OpenBLAS
 find_package(Threads REQUIRED)
+find_package(OpenMP COMPONENTS CXX)   # optional: fe_backend/fe/cholmod_solver.cpp
 
 # Every library is included as "<library>/<header>.hpp" from the source root
 # (installed below include/prestretch).

@@ -46,6 +46,10 @@ set_tests_properties(example_ishigami PROPERTIES PASS_REGULAR_EXPRESSION "F_FM =
 # --- fe core ---
 prestretch_test(test_fe_solver SOURCES test_fe_solver.cpp LIBS prestretch::fe)
 prestretch_test(test_fe_linear_solver SOURCES test_fe_linear_solver.cpp LIBS prestretch::fe)
+if(OpenMP_CXX_FOUND)
+  target_link_libraries(test_fe_linear_solver PRIVATE OpenMP::OpenMP_CXX Threads::Threads)
+  target_compile_definitions(test_fe_linear_solver PRIVATE PRESTRETCH_HAVE_OPENMP)
+endif()
 prestretch_test(test_fe_surface_contact SOURCES test_fe_surface_contact.cpp LIBS prestretch::fe)
 prestretch_test(test_fe_solver_problem_file SOURCES test_fe_solver_problem_file.cpp LIBS prestretch::fe)
 prestretch_cli_test(test_fe_cli test_fe_cli.sh)

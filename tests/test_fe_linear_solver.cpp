@@ -6,6 +6,12 @@
 
 #include <Eigen/Dense>
 #include <random>
+#include <thread>
+#include <vector>
+
+#ifdef PRESTRETCH_HAVE_OPENMP
+#include <omp.h>
+#endif
 
 #include "fe_backend/fe/cholmod_solver.hpp"
 
@@ -63,6 +69,29 @@ TEST(FeLinearSolver, PositiveDefiniteUsesPlainCholesky) {
   EXPECT_GT(solver.factor_nonzeros(), A.nonzeros());
   EXPECT_LT(relative_error(A, x, b), 1e-10);
 }
+
+#ifdef PRESTRETCH_HAVE_OPENMP
+// The solver makes OpenMP regions inactive while CHOLMOD runs (its regions have a fixed thread
+// count) and must give the caller's setting back, also when solver threads overlap.
+TEST(FeLinearSolver, OpenMpSettingIsRestoredAfterOverlappingSolves) {
+  omp_set_max_active_levels(3);
+  const UpperMatrix A = grid_laplacian(10, 0.01);
+  std::vector<std::thread> threads;
+  std::vector<double> errors(4, 1.0);
+  for (int t = 0; t < 4; ++t)
+    threads.emplace_back([&, t] {
+      const Eigen::VectorXd b = random_vector(A.n, 10 + t);
+      Eigen::VectorXd x(A.n);
+      for (int k = 0; k < 5; ++k) {
+        CholmodSolver solver;
+        if (solver.factorize(A) && solver.solve(b.data(), x.data())) errors[t] = relative_error(A, x, b);
+      }
+    });
+  for (auto& th : threads) th.join();
+  for (const double e : errors) EXPECT_LT(e, 1e-10);
+  EXPECT_EQ(omp_get_max_active_levels(), 3);
+}
+#endif
 
 TEST(FeLinearSolver, IndefiniteSolvedByShiftedCholeskyAndMinres) {
   // m = 8: eigenvalues Σ_d (2 − 2 cos(π k_d / 9)), the smallest 0.3618 (k = 1,1,1), the next

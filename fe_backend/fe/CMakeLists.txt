@@ -4,3 +4,8 @@ prestretch_library(fe
   HEADERS material.hpp mesh.hpp problem.hpp solver.hpp assembly.hpp cholmod_solver.hpp vtu.hpp fibre_reference.hpp contact.hpp surface_contact.hpp forces.hpp laplace.hpp problem_file.hpp
   PUBLIC_LIBS Eigen3::Eigen nlohmann_json::nlohmann_json
   PRIVATE_LIBS SUNDIALS::kinsol_shared SUNDIALS::nvecserial_shared CHOLMOD::CHOLMOD Threads::Threads tomlplusplus::tomlplusplus)
+# Only to switch off CHOLMOD's fixed-size OpenMP regions around its calls (cholmod_solver.cpp).
+if(OpenMP_CXX_FOUND)
+  target_link_libraries(prestretch_fe PRIVATE OpenMP::OpenMP_CXX)
+  target_compile_definitions(prestretch_fe PRIVATE PRESTRETCH_HAVE_OPENMP)
+endif()

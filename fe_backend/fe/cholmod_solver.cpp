@@ -7,11 +7,59 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <mutex>
 #include <vector>
+
+#ifdef PRESTRETCH_HAVE_OPENMP
+#include <omp.h>
+#endif
 
 namespace prestretch::fe {
 
 namespace {
+
+// CHOLMOD's supernodal code (SuiteSparse 5, Debian 12) runs small loops (clearing the row map,
+// zeroing each supernode) as OpenMP regions with num_threads(CHOLMOD_OMP_NUM_THREADS), fixed at
+// 4 when it was built, whatever OMP_NUM_THREADS says. On two cores that is one wake-up of three
+// threads per supernode: on the coarse arm it doubled the factorization time and made 6.7 M
+// context switches per design point (docs/fe.md §8). The heavy work is in BLAS, which has its
+// own threads. While any CHOLMOD call of this process runs, OpenMP regions are made inactive
+// (max-active-levels 0) and the setting is restored when the last one ends; the count makes that
+// right when several solver threads (study workers) overlap.
+class SerialOpenMP {
+ public:
+  SerialOpenMP() {
+#ifdef PRESTRETCH_HAVE_OPENMP
+    std::lock_guard lock(mutex());
+    if (users()++ == 0) {
+      saved() = omp_get_max_active_levels();
+      omp_set_max_active_levels(0);
+    }
+#endif
+  }
+  ~SerialOpenMP() {
+#ifdef PRESTRETCH_HAVE_OPENMP
+    std::lock_guard lock(mutex());
+    if (--users() == 0) omp_set_max_active_levels(saved());
+#endif
+  }
+  SerialOpenMP(const SerialOpenMP&) = delete;
+  SerialOpenMP& operator=(const SerialOpenMP&) = delete;
+
+ private:
+  static std::mutex& mutex() {
+    static std::mutex m;
+    return m;
+  }
+  static int& users() {
+    static int n = 0;
+    return n;
+  }
+  static int& saved() {
+    static int levels = 0;
+    return levels;
+  }
+};
 
 double dot(const std::vector<double>& a, const std::vector<double>& b) {
   double s = 0.0;
@@ -95,12 +143,14 @@ struct CholmodSolver::Impl {
 
   bool factor_llt(double* x) {
     A->x = x;
+    const SerialOpenMP serial;
     const int ok = cholmod_factorize(A, L, &common);
     return ok && common.status == CHOLMOD_OK && L->minor == L->n;
   }
 
   bool factor_ldlt(double* x) {
     A->x = x;
+    const SerialOpenMP serial;
     if (!LDL) LDL = cholmod_analyze(A, &ldl_common);
     return LDL && cholmod_factorize(A, LDL, &ldl_common) && ldl_common.status == CHOLMOD_OK &&
            LDL->minor == LDL->n;
@@ -110,7 +160,11 @@ struct CholmodSolver::Impl {
     cholmod_dense* B = cholmod_allocate_dense(n, 1, n, CHOLMOD_REAL, c);
     if (!B) return false;
     std::memcpy(B->x, b, sizeof(double) * n);
-    cholmod_dense* X = cholmod_solve(CHOLMOD_A, F, B, c);
+    cholmod_dense* X = nullptr;
+    {
+      const SerialOpenMP serial;
+      X = cholmod_solve(CHOLMOD_A, F, B, c);
+    }
     cholmod_free_dense(&B, c);
     if (!X) return false;
     std::memcpy(x, X->x, sizeof(double) * n);
@@ -218,6 +272,7 @@ bool CholmodSolver::begin_factorization(const UpperMatrix& M) {
   last_shift_ = 0.0;
   message_.clear();
   if (!s.L) {
+    const SerialOpenMP serial;
     s.L = cholmod_analyze(s.A, &s.common);
     if (!s.L) {
       message_ = "CHOLMOD analysis failed (status " + std::to_string(s.common.status) + ")";
