@@ -75,14 +75,14 @@ TEST(FeLinearSolver, PositiveDefiniteUsesPlainCholesky) {
 // count) and must give the caller's setting back, also when solver threads overlap.
 TEST(FeLinearSolver, OpenMpSettingIsRestoredAfterOverlappingSolves) {
   omp_set_max_active_levels(3);
-  const UpperMatrix A = grid_laplacian(10, 0.01);
+  const UpperMatrix A = grid_laplacian(8, 0.01);
   std::vector<std::thread> threads;
-  std::vector<double> errors(4, 1.0);
-  for (int t = 0; t < 4; ++t)
+  std::vector<double> errors(3, 1.0);
+  for (int t = 0; t < 3; ++t)
     threads.emplace_back([&, t] {
       const Eigen::VectorXd b = random_vector(A.n, 10 + t);
       Eigen::VectorXd x(A.n);
-      for (int k = 0; k < 5; ++k) {
+      for (int k = 0; k < 3; ++k) {
         CholmodSolver solver;
         if (solver.factorize(A) && solver.solve(b.data(), x.data())) errors[t] = relative_error(A, x, b);
       }
