@@ -1,5 +1,5 @@
 // bench_arm [coarse|medium|fine ...] [--prestretch an=..,...] [--pieces N] [--held] [--reuse]
-//           [--max-hinge-step DEG] [--verbose]
+//           [--max-hinge-step DEG] [--pt-decay D] [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
 // solves, peak RSS, and the time per Newton iteration split into assembly, factorization and
@@ -7,7 +7,8 @@
 // --pieces N: activation changes in N pieces (ProtocolOptions::activation_pieces); --held: no
 // free-hinge ramp first (ProtocolOptions::free_ramp = false); --reuse: factorizations reused as
 // MINRES preconditioners (SolverOptions::reuse_factorization); --max-hinge-step DEG: the Newton
-// steps' trust region on the elbow angle (SolverOptions::max_hinge_step; 0: off).
+// steps' trust region on the elbow angle (SolverOptions::max_hinge_step; 0: off); --pt-decay D:
+// the pseudo-transient shift's decay per iteration (SolverOptions::pseudo_transient_decay).
 #include <sys/resource.h>
 
 #include <algorithm>

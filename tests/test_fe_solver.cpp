@@ -425,6 +425,17 @@ TEST(FeSolver, PseudoTransientReachesTheLoadSteppedEquilibrium) {
   const std::vector<double>& r = b.steps[0].history.back().residual_norms;
   ASSERT_GE(r.size(), 3u);
   EXPECT_LT(r.back(), 1e-3 * r[r.size() - 2]);
+
+  // With the shift also decaying per iteration: the same equilibrium, and the iterations it took
+  // (the decay changes the path; a different count shows the option reaches the iteration).
+  SolverOptions decaying = options;
+  decaying.pseudo_transient_decay = 0.5;
+  State state_decay;
+  const SolveSummary c = solve(p, decaying, &state_decay);
+  ASSERT_TRUE(c.converged) << c.report();
+  EXPECT_EQ(c.steps[0].pseudo_transient_increments, 1);
+  EXPECT_LT((state_decay.displacement - reference.displacement).cwiseAbs().maxCoeff(), 1e-6 * u_max);
+  EXPECT_NE(c.steps[0].history.back().residual_norms.size(), r.size());
 }
 
 TEST(FeSolver, ReusedFactorizationsReachTheSameEquilibrium) {
