@@ -30,34 +30,31 @@ class SerialOpenMP {
  public:
   SerialOpenMP() {
 #ifdef PRESTRETCH_HAVE_OPENMP
-    std::lock_guard lock(mutex());
-    if (users()++ == 0) {
-      saved() = omp_get_max_active_levels();
+    std::lock_guard lock(shared().mutex);
+    if (shared().users++ == 0) {
+      shared().saved_levels = omp_get_max_active_levels();
       omp_set_max_active_levels(0);
     }
 #endif
   }
   ~SerialOpenMP() {
 #ifdef PRESTRETCH_HAVE_OPENMP
-    std::lock_guard lock(mutex());
-    if (--users() == 0) omp_set_max_active_levels(saved());
+    std::lock_guard lock(shared().mutex);
+    if (--shared().users == 0) omp_set_max_active_levels(shared().saved_levels);
 #endif
   }
   SerialOpenMP(const SerialOpenMP&) = delete;
   SerialOpenMP& operator=(const SerialOpenMP&) = delete;
 
  private:
-  static std::mutex& mutex() {
-    static std::mutex m;
-    return m;
-  }
-  static int& users() {
-    static int n = 0;
-    return n;
-  }
-  static int& saved() {
-    static int levels = 0;
-    return levels;
+  struct Shared {
+    std::mutex mutex;
+    int users = 0;          // CHOLMOD calls running now, over all threads
+    int saved_levels = 0;   // the setting before the first of them
+  };
+  static Shared& shared() {
+    static Shared s;
+    return s;
   }
 };
 
