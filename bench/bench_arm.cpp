@@ -1,5 +1,5 @@
 // bench_arm [coarse|medium|fine ...] [--prestretch an=..,...] [--pieces N] [--held] [--reuse]
-//           [--max-hinge-step DEG] [--pt-decay D] [--verbose]
+//           [--max-hinge-step DEG] [--pt-decay D] [--crawl N] [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
 // solves, peak RSS, and the time per Newton iteration split into assembly, factorization and
@@ -8,7 +8,8 @@
 // free-hinge ramp first (ProtocolOptions::free_ramp = false); --reuse: factorizations reused as
 // MINRES preconditioners (SolverOptions::reuse_factorization); --max-hinge-step DEG: the Newton
 // steps' trust region on the elbow angle (SolverOptions::max_hinge_step; 0: off); --pt-decay D:
-// the pseudo-transient shift's decay per iteration (SolverOptions::pseudo_transient_decay).
+// the pseudo-transient shift's decay per iteration (SolverOptions::pseudo_transient_decay);
+// --crawl N: the pseudo-transient crawl test's window (SolverOptions::crawl_window; 0: off).
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -31,6 +32,7 @@ int main(int argc, char** argv) {
   int pieces = arm::ProtocolOptions{}.activation_pieces;
   double max_hinge_step_deg = arm::ProtocolOptions{}.solver.max_hinge_step * 180.0 / M_PI;
   double pt_decay = arm::ProtocolOptions{}.solver.pseudo_transient_decay;
+  int crawl_window = arm::ProtocolOptions{}.solver.crawl_window;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--prestretch" && i + 1 < argc) pre = argv[++i];
@@ -40,6 +42,7 @@ int main(int argc, char** argv) {
     else if (a == "--reuse") reuse = true;
     else if (a == "--max-hinge-step" && i + 1 < argc) max_hinge_step_deg = std::atof(argv[++i]);
     else if (a == "--pt-decay" && i + 1 < argc) pt_decay = std::atof(argv[++i]);
+    else if (a == "--crawl" && i + 1 < argc) crawl_window = std::atoi(argv[++i]);
     else levels.push_back(a);
   }
   if (levels.empty()) levels = {"coarse"};
@@ -58,6 +61,7 @@ int main(int argc, char** argv) {
       po.solver.reuse_factorization = reuse;
       po.solver.max_hinge_step = max_hinge_step_deg * M_PI / 180.0;
       po.solver.pseudo_transient_decay = pt_decay;
+      po.solver.crawl_window = crawl_window;
       const arm::ProtocolSummary s = arm::run_protocol(model, p, po);
       int newton = 0, solves = 0;
       double assembly = 0, factorization = 0, solve = 0;

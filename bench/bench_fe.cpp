@@ -9,6 +9,8 @@
 //                             (SolverOptions::reuse_factorization)
 //   bench_fe --pt-decay D ... the pseudo-transient shift's decay per iteration
 //                             (SolverOptions::pseudo_transient_decay)
+//   bench_fe --crawl N ...    the pseudo-transient crawl test's window
+//                             (SolverOptions::crawl_window; 0: off)
 //   BENCH_FE_VERBOSE=1 bench_fe ...   also one line per increment on stderr
 // Isometric (both ends held): the wide belly pulls its narrow ends onto the descending limb of the
 // active force–length curve (λ_s up to 1.55 at 25k tets), where the fibre law loses stability
@@ -82,6 +84,7 @@ int main(int argc, char** argv) {
   std::vector<double> targets;
   bool isometric = true, reuse = false;
   double pt_decay = SolverOptions{}.pseudo_transient_decay;
+  int crawl_window = SolverOptions{}.crawl_window;
   for (int i = 1; i < argc; ++i) {
     if (std::string(argv[i]) == "--isotonic") {
       isometric = false;
@@ -95,9 +98,13 @@ int main(int argc, char** argv) {
       pt_decay = std::atof(argv[++i]);
       continue;
     }
+    if (std::string(argv[i]) == "--crawl" && i + 1 < argc) {
+      crawl_window = std::atoi(argv[++i]);
+      continue;
+    }
     const double n = std::atof(argv[i]);
     if (!(n >= 100)) {
-      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic, --reuse or --pt-decay D\n", argv[i]);
+      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic, --reuse, --pt-decay D or --crawl N\n", argv[i]);
       return 2;
     }
     targets.push_back(n);
@@ -120,6 +127,7 @@ int main(int argc, char** argv) {
     options.growth_factor = 1.0;   // the ramp stays at its 10 increments
     options.reuse_factorization = reuse;
     options.pseudo_transient_decay = pt_decay;
+    options.crawl_window = crawl_window;
     options.verbose = std::getenv("BENCH_FE_VERBOSE") != nullptr;   // one line per increment
     const auto t0 = std::chrono::steady_clock::now();
     const double cpu0 = cpu_seconds();

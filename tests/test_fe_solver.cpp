@@ -438,6 +438,63 @@ TEST(FeSolver, PseudoTransientReachesTheLoadSteppedEquilibrium) {
   EXPECT_NE(c.steps[0].history.back().residual_norms.size(), r.size());
 }
 
+TEST(FeSolver, CrawlTestProjectsTheGeometricRate) {
+  // ‖R_k‖ = q^k: reaching the target t takes log t / log q iterations in all, whatever k, so the
+  // test must fire exactly when that total exceeds the budget.
+  const double q = 0.95, target = 0.02;
+  const double total = std::log(target) / std::log(q);   // 76.3
+  std::vector<double> norms;
+  for (int k = 0; k <= 10; ++k) norms.push_back(std::pow(q, k));
+  EXPECT_TRUE(crawling(norms, 10, target, static_cast<int>(std::floor(total))));
+  EXPECT_FALSE(crawling(norms, 10, target, static_cast<int>(std::ceil(total))));
+  EXPECT_FALSE(crawling(norms, 11, target, 10));   // not enough iterations yet
+  EXPECT_FALSE(crawling(norms, 0, target, 10));    // off
+  EXPECT_FALSE(crawling(norms, 10, 2.0, 10));      // converged already
+  // One rise inside the window: a pseudo-transient iterate passing a snap, not a crawl.
+  std::vector<double> bump = norms;
+  bump[5] = 2.0 * bump[4];
+  EXPECT_FALSE(crawling(bump, 10, target, 20));
+  // A fast linear rate (q = 0.5) reaches the target within the budget.
+  std::vector<double> fast;
+  for (int k = 0; k <= 10; ++k) fast.push_back(std::pow(0.5, k));
+  EXPECT_FALSE(crawling(fast, 10, target, 20));
+}
+
+TEST(FeSolver, CrawlingPseudoTransientIsCutBackEarly) {
+  // The one-increment bent bar needs pseudo-transient continuation. With a pseudo time step a
+  // thousand times smaller than the default the damped iteration crawls: the crawl test must give up on it
+  // after about a window's worth of iterations, not the whole budget, and the cut-back
+  // increments must reach the load-stepped equilibrium.
+  Problem p = bent_activated_bar();
+  SolverOptions options;
+  options.residual_tolerance = 1e-11;
+  options.growth_factor = 1.0;
+  options.pseudo_transient = false;
+  State reference;
+  ASSERT_TRUE(solve(p, options, &reference).converged);
+
+  p.steps[0].increments = 1;
+  options.pseudo_transient = true;
+  options.pseudo_transient_shift = 1.0;   // 1000 × the default δ0
+  options.crawl_window = 10;
+  State state;
+  const SolveSummary crawl = solve(p, options, &state);
+  ASSERT_TRUE(crawl.converged) << crawl.report();
+  const IncrementRecord& first = crawl.steps[0].history.front();
+  ASSERT_FALSE(first.converged);
+  EXPECT_NE(first.message.find("crawling"), std::string::npos) << first.message;
+  options.crawl_window = 0;
+  const SolveSummary patient = solve(p, options);
+  const IncrementRecord& first_patient = patient.steps[0].history.front();
+  ASSERT_FALSE(first_patient.converged);
+  EXPECT_EQ(first_patient.message.find("crawling"), std::string::npos);
+  // The Newton attempts before it are the same; the crawl test saves most of the 80 iterations.
+  EXPECT_GE(first_patient.newton_iterations - first.newton_iterations, 50)
+      << first.newton_iterations << " against " << first_patient.newton_iterations;
+  const double u_max = reference.displacement.cwiseAbs().maxCoeff();
+  EXPECT_LT((state.displacement - reference.displacement).cwiseAbs().maxCoeff(), 1e-6 * u_max);
+}
+
 TEST(FeSolver, ReusedFactorizationsReachTheSameEquilibrium) {
   // The 10-increment bent bar, solved with every tangent factored and with
   // factors reused as MINRES preconditioners: the same equilibrium to 1e-8 of the largest

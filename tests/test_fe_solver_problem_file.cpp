@@ -42,6 +42,7 @@ residual_tolerance = 1e-9
 reuse_factorization = true
 max_hinge_step_deg = 2.5
 pseudo_transient_decay = 0.8
+crawl_window = 12
 )";
 
 std::string error_of(const std::string& text) {
@@ -74,6 +75,7 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   EXPECT_TRUE(f.options.reuse_factorization);
   EXPECT_NEAR(f.options.max_hinge_step, 2.5 * M_PI / 180.0, 1e-15);
   EXPECT_DOUBLE_EQ(f.options.pseudo_transient_decay, 0.8);
+  EXPECT_EQ(f.options.crawl_window, 12);
   const SolveSummary s = solve(f.problem, f.options);
   ASSERT_TRUE(s.converged) << s.report();
   // Total reaction balances the applied traction: 0.01 MPa on 2 x 2 mm².
@@ -118,6 +120,9 @@ TEST(FeProblemFile, OtherBadInput) {
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "pseudo_transient_decay = 0.8", "pseudo_transient_decay = 1.5"))
                 .find("pseudo_transient_decay must be in (0, 1]"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "crawl_window = 12", "crawl_window = -1"))
+                .find("crawl_window must be >= 0"),
             std::string::npos);
   EXPECT_NE(error_of("[mesh\n").find("p.toml:1"), std::string::npos);   // TOML syntax
   EXPECT_NE(error_of(replace(kValid, "generator = \"box\"", "file = \"missing.msh\"\nx = 1"))

@@ -73,10 +73,15 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       o.protocol.solver.pseudo_transient_decay = number(key, value);
       if (!(o.protocol.solver.pseudo_transient_decay > 0 && o.protocol.solver.pseudo_transient_decay <= 1))
         throw std::invalid_argument("arm backend: pt_decay must be in (0, 1] (1: off)");
+    } else if (key == "crawl") {
+      const double window = number(key, value);
+      if (!(window >= 0 && window == std::floor(window)))
+        throw std::invalid_argument("arm backend: crawl must be a whole number >= 0 (0: off)");
+      o.protocol.solver.crawl_window = static_cast<int>(window);
     } else {
       throw std::invalid_argument("arm backend: unknown option '" + item +
                                   "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, pieces=, increments=, contact_k=, "
-                                  "contact_smoothing=, max_hinge_step_deg=, pt_decay=, no-contact, no-bands, no-muscle-contact)");
+                                  "contact_smoothing=, max_hinge_step_deg=, pt_decay=, crawl=, no-contact, no-bands, no-muscle-contact)");
     }
     if (end >= s.size()) break;
   }

@@ -336,7 +336,7 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     r.check_keys(t, {"residual_tolerance", "absolute_residual_tolerance", "max_newton_iterations",
                      "min_increment", "max_increment", "growth_factor", "cutback_factor",
                      "line_search", "extrapolate", "verbose", "stagnation_iterations",
-                     "pseudo_transient", "pseudo_transient_shift", "pseudo_transient_iterations",
+                     "crawl_window", "pseudo_transient", "pseudo_transient_shift", "pseudo_transient_iterations",
                      "pseudo_transient_sticky", "pseudo_transient_decay", "reuse_factorization",
                      "max_hinge_step_deg"},
                  "[solver]");
@@ -357,6 +357,8 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     o.stagnation_iterations = r.integer(t, "stagnation_iterations", o.stagnation_iterations, "[solver]");
     if (o.stagnation_iterations < 0)
       r.fail(t.get("stagnation_iterations"), "[solver].stagnation_iterations must be >= 0 (0: off)");
+    o.crawl_window = r.integer(t, "crawl_window", o.crawl_window, "[solver]");
+    if (o.crawl_window < 0) r.fail(t.get("crawl_window"), "[solver].crawl_window must be >= 0 (0: off)");
     o.pseudo_transient = r.boolean(t, "pseudo_transient", o.pseudo_transient, "[solver]");
     if (t.get("max_hinge_step_deg"))
       o.max_hinge_step = r.positive(t, "max_hinge_step_deg", "[solver]") * M_PI / 180.0;

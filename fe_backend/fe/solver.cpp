@@ -40,6 +40,9 @@ struct NewtonContext {
   std::vector<double> residual_norms;   // ||R||_inf at the start of each Newton iteration
   std::string error;                    // last problem reported by a callback or by KINSOL
   int stagnation_iterations = 0;        // 0: no stagnation test
+  int crawl_window = 0;                 // 0: no crawl test (SolverOptions::crawl_window)
+  int iteration_budget = 0;             // iterations this solve may take
+  double target = 0.0;                  // ||R||_inf that counts as converged, N
   double pseudo_shift = 0.0;            // δ0 of a pseudo-transient solve; 0: Newton
   double pseudo_decay = 1.0;            // SolverOptions::pseudo_transient_decay
   int theta_equation = -1;              // the hinge angle's equation, -1 without a hinge
@@ -90,6 +93,15 @@ int jacobian_function(N_Vector u, N_Vector fu, SUNMatrix, void* user_data, N_Vec
   if (stagnated(ctx->residual_norms, ctx->stagnation_iterations)) {
     ctx->error = "no progress in " + std::to_string(ctx->stagnation_iterations) + " iterations";
     return -1;   // unrecoverable: KINSOL stops and the increment is retried or cut back
+  }
+  if (crawling(ctx->residual_norms, ctx->crawl_window, ctx->target, ctx->iteration_budget)) {
+    const std::vector<double>& r = ctx->residual_norms;
+    const double rate = std::pow(r.back() / r[r.size() - 1 - ctx->crawl_window], 1.0 / ctx->crawl_window);
+    char msg[160];
+    std::snprintf(msg, sizeof msg, "crawling: ||R|| falls by a factor %.3f per iteration, %.0f more "
+                  "iterations to the tolerance", rate, std::log(ctx->target / r.back()) / std::log(rate));
+    ctx->error = msg;
+    return -1;
   }
   const Eigen::Map<const Eigen::VectorXd> z(N_VGetArrayPointer_Serial(u), n);
   const auto t0 = Clock::now();
@@ -275,8 +287,11 @@ class NewtonSolver {
     ctx_.pseudo_decay = options_.pseudo_transient_decay;
     // The pseudo-transient iteration may pass through a long stretch without progress (the snap).
     ctx_.stagnation_iterations = pseudo_transient ? 0 : options_.stagnation_iterations;
-    KINSetNumMaxIters(kmem_, pseudo_transient ? options_.pseudo_transient_iterations
-                                              : options_.max_newton_iterations);
+    // Newton's slow early iterates often turn quadratic; the test is for the damped iteration.
+    ctx_.crawl_window = pseudo_transient ? options_.crawl_window : 0;
+    ctx_.iteration_budget = pseudo_transient ? options_.pseudo_transient_iterations
+                                             : options_.max_newton_iterations;
+    KINSetNumMaxIters(kmem_, ctx_.iteration_budget);
     ctx_.residual_norms.clear();
     ctx_.error.clear();
     Eigen::VectorXd R;
@@ -293,6 +308,7 @@ class NewtonSolver {
     const double ref = std::max({r0, details.external_force_norm, 1e-300});
     const double target = std::max(options_.residual_tolerance * ref,
                                    options_.absolute_residual_tolerance);
+    ctx_.target = target;
     if (r0 <= target || n_ == 0) {
       record.residual_norms = {r0};
       record.converged = true;
@@ -368,6 +384,16 @@ LoadValues interpolate(const LoadValues& a, const LoadValues& b, double t) {
 nlohmann::json vec_json(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
 }  // namespace
+
+bool crawling(const std::vector<double>& norms, int window, double target, int iteration_budget) {
+  const int k = static_cast<int>(norms.size()) - 1;
+  if (window <= 0 || k < window || !(norms[k] > target) || !(target > 0.0)) return false;
+  for (int i = k - window; i < k; ++i)
+    if (!(norms[i + 1] < norms[i])) return false;
+  const double rate = std::pow(norms[k] / norms[k - window], 1.0 / window);
+  const double needed = std::log(target / norms[k]) / std::log(rate);
+  return k + needed > iteration_budget;
+}
 
 nlohmann::json StepSummary::to_json() const {
   nlohmann::json j;
@@ -565,8 +591,8 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
           if (a == Attempt::pseudo_transient) {
             ++out.pseudo_transient_increments;
             pseudo_transient_first = options.pseudo_transient_sticky;
-            attempt.message = label;
           }
+          attempt.message = label;   // which attempt solved the increment
           record = attempt;
           break;
         }

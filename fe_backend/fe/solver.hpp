@@ -64,6 +64,12 @@ struct SolverOptions {
   // δ is multiplied by this once per iteration as well (1: off). Where an increment starts close
   // to equilibrium, ‖R‖/‖R_0‖ stays near 1 and the damped iteration converges linearly.
   double pseudo_transient_decay = 1.0;
+  // Give up on a pseudo-transient solve that has lowered ||R|| in each of this many iterations in
+  // a row, but at a rate that would need more iterations than it has left (0: never). Where the
+  // tangent stays indefinite the shift cannot shrink and the damped iteration converges
+  // linearly, by a few per cent per iteration; cutting the increment back is then cheaper than
+  // spending the rest of pseudo_transient_iterations (crawling(), docs/fe.md §4).
+  int crawl_window = 10;
   // After an increment that needed it, the step's later increments try it first. Off by default:
   // on the coarse arm it made one design point slower (112.6 s against 100.8 s, docs/fe.md §4).
   bool pseudo_transient_sticky = false;
@@ -94,7 +100,7 @@ struct IncrementRecord {
   bool converged = false;
   int newton_iterations = 0;
   std::vector<double> residual_norms;  // ||R||_inf (N) at the start of each Newton iteration + final
-  std::string message;                 // why it failed
+  std::string message;                 // why it failed, or which attempt solved it
 };
 
 struct StepSummary {
@@ -138,5 +144,11 @@ struct SolveSummary {
 // Never throws for non-convergence (reported in the summary); throws std::invalid_argument for an
 // invalid problem.
 SolveSummary solve(const Problem& problem, const SolverOptions& options, State* state = nullptr);
+
+// The crawl test of SolverOptions::crawl_window. `norms` holds ||R|| at the start of each
+// iteration so far (the last one is the current residual): true when each of the last `window`
+// iterations lowered it and the geometric rate over them, r = (‖R_k‖/‖R_{k−window}‖)^(1/window),
+// needs more than `iteration_budget − k` further iterations to reach `target`.
+bool crawling(const std::vector<double>& norms, int window, double target, int iteration_budget);
 
 }  // namespace prestretch::fe
