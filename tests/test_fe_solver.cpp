@@ -445,7 +445,10 @@ TEST(FeSolver, CrawlTestProjectsTheGeometricRate) {
   const double total = std::log(target) / std::log(q);   // 76.3
   std::vector<double> norms;
   for (int k = 0; k <= 10; ++k) norms.push_back(std::pow(q, k));
-  EXPECT_TRUE(crawling(norms, 10, target, static_cast<int>(std::floor(total))));
+  double rate = 0.0, needed = 0.0;
+  EXPECT_TRUE(crawling(norms, 10, target, static_cast<int>(std::floor(total)), &rate, &needed));
+  EXPECT_NEAR(rate, q, 1e-12);
+  EXPECT_NEAR(10.0 + needed, total, 1e-9);
   EXPECT_FALSE(crawling(norms, 10, target, static_cast<int>(std::ceil(total))));
   EXPECT_FALSE(crawling(norms, 11, target, 10));   // not enough iterations yet
   EXPECT_FALSE(crawling(norms, 0, target, 10));    // off

@@ -94,12 +94,11 @@ int jacobian_function(N_Vector u, N_Vector fu, SUNMatrix, void* user_data, N_Vec
     ctx->error = "no progress in " + std::to_string(ctx->stagnation_iterations) + " iterations";
     return -1;   // unrecoverable: KINSOL stops and the increment is retried or cut back
   }
-  if (crawling(ctx->residual_norms, ctx->crawl_window, ctx->target, ctx->iteration_budget)) {
-    const std::vector<double>& r = ctx->residual_norms;
-    const double rate = std::pow(r.back() / r[r.size() - 1 - ctx->crawl_window], 1.0 / ctx->crawl_window);
+  double rate = 0.0, needed = 0.0;
+  if (crawling(ctx->residual_norms, ctx->crawl_window, ctx->target, ctx->iteration_budget, &rate, &needed)) {
     char msg[160];
     std::snprintf(msg, sizeof msg, "crawling: ||R|| falls by a factor %.3f per iteration, %.0f more "
-                  "iterations to the tolerance", rate, std::log(ctx->target / r.back()) / std::log(rate));
+                  "iterations to the tolerance", rate, needed);
     ctx->error = msg;
     return -1;
   }
@@ -385,13 +384,16 @@ nlohmann::json vec_json(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}
 
 }  // namespace
 
-bool crawling(const std::vector<double>& norms, int window, double target, int iteration_budget) {
+bool crawling(const std::vector<double>& norms, int window, double target, int iteration_budget,
+              double* rate_out, double* needed_out) {
   const int k = static_cast<int>(norms.size()) - 1;
   if (window <= 0 || k < window || !(norms[k] > target) || !(target > 0.0)) return false;
   for (int i = k - window; i < k; ++i)
     if (!(norms[i + 1] < norms[i])) return false;
   const double rate = std::pow(norms[k] / norms[k - window], 1.0 / window);
   const double needed = std::log(target / norms[k]) / std::log(rate);
+  if (rate_out) *rate_out = rate;
+  if (needed_out) *needed_out = needed;
   return k + needed > iteration_budget;
 }
 

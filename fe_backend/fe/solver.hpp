@@ -148,7 +148,9 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
 // The crawl test of SolverOptions::crawl_window. `norms` holds ||R|| at the start of each
 // iteration so far (the last one is the current residual): true when each of the last `window`
 // iterations lowered it and the geometric rate over them, r = (‖R_k‖/‖R_{k−window}‖)^(1/window),
-// needs more than `iteration_budget − k` further iterations to reach `target`.
-bool crawling(const std::vector<double>& norms, int window, double target, int iteration_budget);
+// needs more than `iteration_budget − k` further iterations to reach `target`. Where the window
+// qualifies, *rate_out and *needed_out (when given) receive r and that projected count.
+bool crawling(const std::vector<double>& norms, int window, double target, int iteration_budget,
+              double* rate_out = nullptr, double* needed_out = nullptr);
 
 }  // namespace prestretch::fe
