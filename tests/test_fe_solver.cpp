@@ -465,9 +465,9 @@ TEST(FeSolver, CrawlTestProjectsTheGeometricRate) {
 
 TEST(FeSolver, CrawlingPseudoTransientIsCutBackEarly) {
   // The one-increment bent bar needs pseudo-transient continuation. With a pseudo time step a
-  // thousand times smaller than the default the damped iteration crawls: the crawl test must give up on it
-  // after about a window's worth of iterations, not the whole budget, and the cut-back
-  // increments must reach the load-stepped equilibrium.
+  // thousand times smaller than the default the damped iteration crawls: the crawl test must
+  // give up on it long before the whole budget, and the cut-back increments must reach the
+  // load-stepped equilibrium.
   Problem p = bent_activated_bar();
   SolverOptions options;
   options.residual_tolerance = 1e-11;

@@ -336,9 +336,9 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     r.check_keys(t, {"residual_tolerance", "absolute_residual_tolerance", "max_newton_iterations",
                      "min_increment", "max_increment", "growth_factor", "cutback_factor",
                      "line_search", "extrapolate", "verbose", "stagnation_iterations",
-                     "crawl_window", "pseudo_transient", "pseudo_transient_shift", "pseudo_transient_iterations",
-                     "pseudo_transient_sticky", "pseudo_transient_decay", "reuse_factorization",
-                     "max_hinge_step_deg"},
+                     "crawl_window", "pseudo_transient", "pseudo_transient_shift",
+                     "pseudo_transient_iterations", "pseudo_transient_sticky",
+                     "pseudo_transient_decay", "reuse_factorization", "max_hinge_step_deg"},
                  "[solver]");
     SolverOptions& o = out.options;
     if (t.get("residual_tolerance")) o.residual_tolerance = r.positive(t, "residual_tolerance", "[solver]");
