@@ -60,9 +60,11 @@ struct OurResult {
   int tets = 0;
 };
 
-OurResult solve_cook(int n_in_plane, int n_thickness, bool plane_strain) {
+OurResult solve_cook(int n_in_plane, int n_thickness, bool plane_strain,
+                     fe::VolumeAveraging averaging = fe::VolumeAveraging::nodal) {
   fe::Problem p;
   p.mesh = cook_mesh(n_in_plane, n_thickness);
+  p.volume_averaging = averaging;
   fe::RegionSetup r;
   r.name = "solid";
   r.material = cook_material();
@@ -137,28 +139,69 @@ double calculix_tip(int n, bool quadratic) {
   return tip;
 }
 
-}  // namespace
 
-// Issue 3, verification 4: three refinements converge monotonically, the coarsest within 5% of
-// the finest; the finest within 1% of CalculiX C3D10 on a 16x16 mesh; and the formulation does
-// not lock: plain linear tets (CalculiX C3D4) on the coarsest mesh deflect far less.
-TEST(FeLocking, CooksMembraneConvergesAndMatchesCalculix) {
-  double tips[3];
+// The limit of t(h) = t∞ − C h^p through three values (Richardson extrapolation with the order
+// p solved for by bisection); p is returned through `order`.
+double richardson_limit(const double h[3], const double t[3], double* order) {
+  auto mismatch = [&](double p) {
+    return (t[1] - t[0]) / (std::pow(h[0], p) - std::pow(h[1], p)) -
+           (t[2] - t[1]) / (std::pow(h[1], p) - std::pow(h[2], p));
+  };
+  double a = 0.2, b = 6.0;
+  if (mismatch(a) * mismatch(b) > 0.0) return std::nan("");
+  for (int i = 0; i < 100; ++i) {
+    const double m = 0.5 * (a + b);
+    (mismatch(a) * mismatch(m) <= 0.0 ? b : a) = m;
+  }
+  *order = 0.5 * (a + b);
+  const double C = (t[1] - t[0]) / (std::pow(h[0], *order) - std::pow(h[1], *order));
+  return t[2] + C * std::pow(h[2], *order);
+}
+
+// Issue 3, verification 4, for either volume averaging: three refinements converge monotonically,
+// the coarsest within 5% of the finest; the converged value (Richardson limit) within 1% of
+// CalculiX C3D10's limit from 4x4, 8x8 and 16x16 meshes; and the formulation does not lock: plain
+// linear tets (CalculiX C3D4) on the coarsest mesh deflect far less.
+void cook_convergence(fe::VolumeAveraging averaging) {
+  const char* name = averaging == fe::VolumeAveraging::nodal ? "nodal" : "patch";
+  double tips[3], h[3];
   for (int i = 0; i < 3; ++i) {
-    const OurResult r = solve_cook(kSizes[i], 1, true);
+    const OurResult r = solve_cook(kSizes[i], 1, true, averaging);
     ASSERT_TRUE(r.converged) << r.message;
     tips[i] = r.tip;
-    std::printf("Tet4 averaged nodal volume %2dx%2dx1 (%5d tets): tip u_y = %.5f mm (%.1f s)\n", kSizes[i],
-                kSizes[i], r.tets, r.tip, r.seconds);
+    h[i] = 1.0 / kSizes[i];
+    std::printf("Tet4 averaged %s volume %2dx%2dx1 (%5d tets): tip u_y = %.5f mm (%.1f s)\n", name,
+                kSizes[i], kSizes[i], r.tets, r.tip, r.seconds);
   }
   EXPECT_LT(tips[0], tips[1]);
   EXPECT_LT(tips[1], tips[2]);
   EXPECT_NEAR(tips[0] / tips[2], 1.0, 0.05) << "coarsest " << tips[0] << " mm, finest " << tips[2] << " mm";
+  double order = 0.0;
+  const double limit = richardson_limit(h, tips, &order);
+  std::printf("Tet4 averaged %s volume: Richardson limit %.5f mm, order %.2f\n", name, limit, order);
+  // The corner singularity of Cook's membrane keeps linear elements below second order.
+  EXPECT_GT(order, 0.8);
+  EXPECT_LT(order, 2.5);
   if (!prestretch::testing::ccx_available()) GTEST_SKIP() << "ccx (Debian calculix-ccx) not installed";
-  // C3D10 16x16 (1.8986 mm) is itself ~2% below its Richardson limit (1.940 from 4/8/16); ours
-  // extrapolates to 1.944 from 12/24/48 (docs/fe_material.md), so the limits agree within 0.2%.
-  const double reference = calculix_tip(16, true);
-  EXPECT_NEAR(tips[2] / reference, 1.0, 0.01) << "ours " << tips[2] << " mm, CalculiX C3D10 " << reference << " mm";
+  const int ccx_sizes[3] = {4, 8, 16};
+  double ccx_tips[3], ccx_h[3], ccx_order = 0.0;
+  for (int i = 0; i < 3; ++i) {
+    ccx_tips[i] = calculix_tip(ccx_sizes[i], true);
+    ccx_h[i] = 1.0 / ccx_sizes[i];
+  }
+  const double reference = richardson_limit(ccx_h, ccx_tips, &ccx_order);
+  std::printf("CalculiX C3D10: Richardson limit %.5f mm, order %.2f\n", reference, ccx_order);
+  EXPECT_NEAR(limit / reference, 1.0, 0.01) << "ours " << limit << " mm, CalculiX C3D10 " << reference << " mm";
+  // Not only the extrapolation: the finest mesh itself is within 2% of CalculiX's limit.
+  EXPECT_NEAR(tips[2] / reference, 1.0, 0.02) << "ours " << tips[2] << " mm, CalculiX C3D10 " << reference << " mm";
   const double locked = calculix_tip(kSizes[0], false);
   EXPECT_LT(locked, 0.6 * tips[0]) << "plain C3D4 " << locked << " mm vs ours " << tips[0] << " mm";
+}
+
+}  // namespace
+
+TEST(FeLocking, CooksMembraneConvergesAndMatchesCalculix) { cook_convergence(fe::VolumeAveraging::nodal); }
+
+TEST(FeLocking, CooksMembraneWithPatchVolumesConvergesAndMatchesCalculix) {
+  cook_convergence(fe::VolumeAveraging::patch);
 }

@@ -191,6 +191,65 @@ TEST(FeMesh, SpindleHasRegionsSetsAndScales) {
   EXPECT_LT(m2.num_tets(), 10 * m.num_tets());
 }
 
+// Volume patches (the groups of patch averaging): a partition of the tets into face-connected
+// pieces of one region each, numbered by their lowest tet, between half and about one and a
+// half times the target size, the same on every call.
+TEST(FeMesh, VolumePatchesPartitionIntoFaceConnectedPiecesOfOneRegion) {
+  const fe::Mesh box = fe::box_mesh(Vector3d::Zero(), Vector3d(6, 4, 5), 6, 4, 5);
+  const fe::Mesh spindle = fe::spindle_mesh(fe::SpindleOptions{});
+  for (const fe::Mesh* m : {&box, &spindle}) {
+    const std::vector<int> patch = fe::volume_patches(*m);
+    ASSERT_EQ(patch.size(), m->tets.size());
+    EXPECT_EQ(patch, fe::volume_patches(*m));
+    const int count = *std::max_element(patch.begin(), patch.end()) + 1;
+    std::vector<std::vector<int>> members(count);
+    int next = 0;
+    for (int e = 0; e < m->num_tets(); ++e) {
+      ASSERT_GE(patch[e], 0);
+      ASSERT_LE(patch[e], next) << "patch numbers in the order of their lowest tet";
+      if (patch[e] == next) ++next;
+      members[patch[e]].push_back(e);
+    }
+    // Tets sharing a face (by counting node triples), within each patch.
+    std::map<std::array<int, 3>, std::vector<int>> faces;
+    for (int e = 0; e < m->num_tets(); ++e)
+      for (int skip = 0; skip < 4; ++skip) {
+        std::array<int, 3> f{};
+        for (int a = 0, k = 0; a < 4; ++a)
+          if (a != skip) f[k++] = m->tets[e][a];
+        std::sort(f.begin(), f.end());
+        faces[f].push_back(e);
+      }
+    std::map<int, std::vector<int>> adjacent;
+    for (const auto& [f, tets] : faces)
+      if (tets.size() == 2 && patch[tets[0]] == patch[tets[1]]) {
+        adjacent[tets[0]].push_back(tets[1]);
+        adjacent[tets[1]].push_back(tets[0]);
+      }
+    int smallest = 1 << 30, largest = 0;
+    for (const auto& tets : members) {
+      ASSERT_FALSE(tets.empty());
+      smallest = std::min<int>(smallest, tets.size());
+      largest = std::max<int>(largest, tets.size());
+      std::set<int> reached{tets[0]};
+      std::vector<int> todo{tets[0]};
+      while (!todo.empty()) {
+        const int e = todo.back();
+        todo.pop_back();
+        EXPECT_EQ(m->tet_region[e], m->tet_region[tets[0]]);
+        for (int u : adjacent[e])
+          if (reached.insert(u).second) todo.push_back(u);
+      }
+      EXPECT_EQ(reached.size(), tets.size()) << "a patch that is not face-connected";
+    }
+    EXPECT_GE(smallest, 3);
+    EXPECT_LE(largest, 9);
+    // About one patch per six tets: as many volume constraints as nodes, like nodal averaging.
+    EXPECT_NEAR(double(m->num_tets()) / count, 6.0, 1.0);
+  }
+  EXPECT_THROW(fe::volume_patches(box, 0), std::invalid_argument);
+}
+
 TEST(FeMesh, CheckMeshNamesTheBadElement) {
   fe::Mesh m = fe::box_mesh(Vector3d::Zero(), Vector3d::Ones(), 2, 2, 2);
   fe::Mesh inverted = m;

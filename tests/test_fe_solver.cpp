@@ -1,5 +1,5 @@
-// FE core assembly and solver: tangent against finite differences of the residual (averaged
-// nodal volume term and rigid hinge included), patch test, rigid rotation, hinge lever against a
+// FE core assembly and solver: tangent against finite differences of the residual (nodal and
+// patch volume averaging, rigid hinge included), patch test, rigid rotation, hinge lever against a
 // hand calculation and against global moment balance, quadratic convergence of Newton, the
 // pseudo-transient continuation against Newton's equilibrium, and a clean failure report for an
 // impossible load.
@@ -111,31 +111,39 @@ LoadValues active_loads(const Problem& p, HingeMode mode) {
 
 }  // namespace
 
-TEST(FeAssembly, TangentMatchesFiniteDifferencesWithHingeAndNodalVolumes) {
-  const Problem p = hinged_bar_problem();
-  const Assembler as(p);
-  ASSERT_GT(as.theta_equation(), 0);
-  std::mt19937_64 rng(3);
-  std::uniform_real_distribution<double> u(-0.15, 0.15);
-  Eigen::VectorXd z(as.num_equations());
-  for (int i = 0; i < z.size(); ++i) z[i] = u(rng);
-  z[as.theta_equation()] = 0.12;
-  const LoadValues loads = active_loads(p, HingeMode::moment);
+TEST(FeAssembly, TangentMatchesFiniteDifferencesWithHingeAndAveragedVolumes) {
+  long stored[2] = {0, 0};
+  for (VolumeAveraging averaging : {VolumeAveraging::nodal, VolumeAveraging::patch}) {
+    SCOPED_TRACE(averaging == VolumeAveraging::nodal ? "nodal volumes" : "patch volumes");
+    Problem p = hinged_bar_problem();
+    p.volume_averaging = averaging;
+    const Assembler as(p);
+    ASSERT_GT(as.theta_equation(), 0);
+    std::mt19937_64 rng(3);
+    std::uniform_real_distribution<double> u(-0.15, 0.15);
+    Eigen::VectorXd z(as.num_equations());
+    for (int i = 0; i < z.size(); ++i) z[i] = u(rng);
+    z[as.theta_equation()] = 0.12;
+    const LoadValues loads = active_loads(p, HingeMode::moment);
 
-  UpperMatrix K = as.pattern();
-  ASSERT_TRUE(as.tangent(z, loads, K));
-  const Eigen::MatrixXd Ka = K.dense();
-  const Eigen::MatrixXd Kfd = fd_tangent(as, z, loads, 1e-6);
-  const double scale = Kfd.cwiseAbs().maxCoeff();
-  EXPECT_LT((Ka - Kfd).cwiseAbs().maxCoeff(), 1e-6 * scale);
-  // The θ row/column specifically (chain rule incl. d²x/dθ² and the hinge weight).
-  const int t = as.theta_equation();
-  EXPECT_LT((Ka.col(t) - Kfd.col(t)).cwiseAbs().maxCoeff(),
-            1e-6 * std::max(1.0, Kfd.col(t).cwiseAbs().maxCoeff()));
-  // Every non-zero of the FD tangent lies in the stored pattern (the 2-ring stencil).
-  for (int j = 0; j < Kfd.cols(); ++j)
-    for (int i = 0; i <= j; ++i)
-      if (std::abs(Kfd(i, j)) > 1e-7 * scale) EXPECT_GE(K.find(i, j), 0) << i << "," << j;
+    UpperMatrix K = as.pattern();
+    ASSERT_TRUE(as.tangent(z, loads, K));
+    const Eigen::MatrixXd Ka = K.dense();
+    const Eigen::MatrixXd Kfd = fd_tangent(as, z, loads, 1e-6);
+    const double scale = Kfd.cwiseAbs().maxCoeff();
+    EXPECT_LT((Ka - Kfd).cwiseAbs().maxCoeff(), 1e-6 * scale);
+    // The θ row/column specifically (chain rule incl. d²x/dθ² and the hinge weight).
+    const int t = as.theta_equation();
+    EXPECT_LT((Ka.col(t) - Kfd.col(t)).cwiseAbs().maxCoeff(),
+              1e-6 * std::max(1.0, Kfd.col(t).cwiseAbs().maxCoeff()));
+    // Every non-zero of the FD tangent lies in the stored pattern (the group stencil).
+    for (int j = 0; j < Kfd.cols(); ++j)
+      for (int i = 0; i <= j; ++i)
+        if (std::abs(Kfd(i, j)) > 1e-7 * scale) EXPECT_GE(K.find(i, j), 0) << i << "," << j;
+    stored[averaging == VolumeAveraging::patch] = K.nonzeros();
+  }
+  // The patch stencil is the smaller one.
+  EXPECT_LT(stored[1], stored[0]);
 }
 
 TEST(FeAssembly, TangentMatchesFiniteDifferencesInAngleMode) {
@@ -161,72 +169,80 @@ TEST(FeAssembly, TangentMatchesFiniteDifferencesInAngleMode) {
 }
 
 TEST(FeAssembly, RigidRotationGivesZeroResidual) {
-  Problem p;
-  p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(10, 6, 5), 3, 2, 2);
-  distort_interior(p.mesh, 0.4, 11);
-  p.regions = {solid_region()};
-  p.steps.push_back(LoadStep{});
-  const Assembler as(p);
-  const Eigen::Matrix3d R = rotation(Eigen::Vector3d(1, 2, 3).normalized(), 0.9);
-  const Eigen::Vector3d shift(3, -1, 2);
-  Eigen::Matrix3Xd u = p.mesh.nodes;
-  for (int a = 0; a < p.mesh.num_nodes(); ++a)
-    u.col(a) = R * p.mesh.nodes.col(a) + shift - p.mesh.nodes.col(a);
-  LoadValues loads;
-  loads.fibre.assign(1, FibreLoad{0.0, 0.0});
-  Eigen::VectorXd Rv;
-  ASSERT_TRUE(as.residual(as.unknowns(u, 0.0), loads, Rv));
-  // Compare with the internal force of a 1% stretch of the same mesh: a rotation gives nothing.
-  Eigen::Matrix3Xd u2 = 0.01 * p.mesh.nodes;
-  Eigen::VectorXd R2;
-  ASSERT_TRUE(as.residual(as.unknowns(u2, 0.0), loads, R2));
-  EXPECT_LT(Rv.cwiseAbs().maxCoeff(), 1e-12 * R2.cwiseAbs().maxCoeff());
+  for (VolumeAveraging averaging : {VolumeAveraging::nodal, VolumeAveraging::patch}) {
+    SCOPED_TRACE(averaging == VolumeAveraging::nodal ? "nodal volumes" : "patch volumes");
+    Problem p;
+    p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(10, 6, 5), 3, 2, 2);
+    distort_interior(p.mesh, 0.4, 11);
+    p.volume_averaging = averaging;
+    p.regions = {solid_region()};
+    p.steps.push_back(LoadStep{});
+    const Assembler as(p);
+    const Eigen::Matrix3d R = rotation(Eigen::Vector3d(1, 2, 3).normalized(), 0.9);
+    const Eigen::Vector3d shift(3, -1, 2);
+    Eigen::Matrix3Xd u = p.mesh.nodes;
+    for (int a = 0; a < p.mesh.num_nodes(); ++a)
+      u.col(a) = R * p.mesh.nodes.col(a) + shift - p.mesh.nodes.col(a);
+    LoadValues loads;
+    loads.fibre.assign(1, FibreLoad{0.0, 0.0});
+    Eigen::VectorXd Rv;
+    ASSERT_TRUE(as.residual(as.unknowns(u, 0.0), loads, Rv));
+    // Compare with the internal force of a 1% stretch of the same mesh: a rotation gives nothing.
+    Eigen::Matrix3Xd u2 = 0.01 * p.mesh.nodes;
+    Eigen::VectorXd R2;
+    ASSERT_TRUE(as.residual(as.unknowns(u2, 0.0), loads, R2));
+    EXPECT_LT(Rv.cwiseAbs().maxCoeff(), 1e-12 * R2.cwiseAbs().maxCoeff());
+  }
 }
 
 // Linear displacement on the boundary of a distorted box -> the solver finds the homogeneous
 // deformation inside: F equals the prescribed gradient in every element.
 TEST(FeSolver, PatchTestHomogeneousDeformation) {
-  Problem p;
-  p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(8, 6, 5), 4, 3, 3);
-  distort_interior(p.mesh, 0.35, 21);
-  RegionSetup r = solid_region();
-  p.regions = {r};
-  Eigen::Matrix3d Fp;
-  Fp << 1.08, 0.05, -0.02, 0.03, 0.97, 0.04, -0.01, 0.02, 0.99;
-  // Every boundary node gets its own node set with u = (F − I) X.
-  const Eigen::Vector3d lo = p.mesh.nodes.rowwise().minCoeff(), hi = p.mesh.nodes.rowwise().maxCoeff();
-  for (int a = 0; a < p.mesh.num_nodes(); ++a) {
-    const Eigen::Vector3d X = p.mesh.nodes.col(a);
-    if (((X - lo).cwiseAbs().minCoeff() < 1e-12) || ((X - hi).cwiseAbs().minCoeff() < 1e-12)) {
-      const std::string name = "b" + std::to_string(a);
-      p.mesh.node_sets[name] = {a};
-      DirichletCondition d;
-      d.node_set = name;
-      d.displacement = (Fp - Eigen::Matrix3d::Identity()) * X;
-      p.dirichlet.push_back(d);
+  for (VolumeAveraging averaging : {VolumeAveraging::nodal, VolumeAveraging::patch}) {
+    SCOPED_TRACE(averaging == VolumeAveraging::nodal ? "nodal volumes" : "patch volumes");
+    Problem p;
+    p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(8, 6, 5), 4, 3, 3);
+    distort_interior(p.mesh, 0.35, 21);
+    p.volume_averaging = averaging;
+    RegionSetup r = solid_region();
+    p.regions = {r};
+    Eigen::Matrix3d Fp;
+    Fp << 1.08, 0.05, -0.02, 0.03, 0.97, 0.04, -0.01, 0.02, 0.99;
+    // Every boundary node gets its own node set with u = (F − I) X.
+    const Eigen::Vector3d lo = p.mesh.nodes.rowwise().minCoeff(), hi = p.mesh.nodes.rowwise().maxCoeff();
+    for (int a = 0; a < p.mesh.num_nodes(); ++a) {
+      const Eigen::Vector3d X = p.mesh.nodes.col(a);
+      if (((X - lo).cwiseAbs().minCoeff() < 1e-12) || ((X - hi).cwiseAbs().minCoeff() < 1e-12)) {
+        const std::string name = "b" + std::to_string(a);
+        p.mesh.node_sets[name] = {a};
+        DirichletCondition d;
+        d.node_set = name;
+        d.displacement = (Fp - Eigen::Matrix3d::Identity()) * X;
+        p.dirichlet.push_back(d);
+      }
     }
-  }
-  LoadStep step;
-  step.displacement_scale = 1.0;
-  step.fibre["solid"] = FibreLoad{0.1, 0.5};
-  step.increments = 2;
-  p.steps = {step};
-  SolverOptions options;
-  options.residual_tolerance = 1e-12;
-  State state;
-  const SolveSummary summary = solve(p, options, &state);
-  ASSERT_TRUE(summary.converged) << summary.report();
-  const Assembler as(p);
-  double worst = 0.0;
-  for (int e = 0; e < p.mesh.num_tets(); ++e) {
-    Eigen::Matrix3d F = Eigen::Matrix3d::Zero();
-    for (int i = 0; i < 4; ++i) {
-      const int a = p.mesh.tets[e][i];
-      F += (p.mesh.nodes.col(a) + state.displacement.col(a)) * as.shape_gradients(e).row(i);
+    LoadStep step;
+    step.displacement_scale = 1.0;
+    step.fibre["solid"] = FibreLoad{0.1, 0.5};
+    step.increments = 2;
+    p.steps = {step};
+    SolverOptions options;
+    options.residual_tolerance = 1e-12;
+    State state;
+    const SolveSummary summary = solve(p, options, &state);
+    ASSERT_TRUE(summary.converged) << summary.report();
+    const Assembler as(p);
+    double worst = 0.0;
+    for (int e = 0; e < p.mesh.num_tets(); ++e) {
+      Eigen::Matrix3d F = Eigen::Matrix3d::Zero();
+      for (int i = 0; i < 4; ++i) {
+        const int a = p.mesh.tets[e][i];
+        F += (p.mesh.nodes.col(a) + state.displacement.col(a)) * as.shape_gradients(e).row(i);
+      }
+      worst = std::max(worst, (F - Fp).cwiseAbs().maxCoeff());
     }
-    worst = std::max(worst, (F - Fp).cwiseAbs().maxCoeff());
+    EXPECT_LT(worst, 1e-10);
   }
-  EXPECT_LT(worst, 1e-10);
 }
 
 // A rigid lever (every node carried) loaded by a dead end force P downwards: the moment that

@@ -102,8 +102,6 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
   fibre_.resize(ne);
   dN_.resize(ne);
   volume_.resize(ne);
-  node_volume_.assign(nn, 0.0);
-  node_k_.assign(nn, 0.0);
   for (int e = 0; e < ne; ++e) {
     tet_setup_[e] = setup_of_region[mesh.tet_region[e]];
     const Eigen::Vector3d f =
@@ -117,27 +115,46 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
     for (int k = 0; k < 3; ++k) dN_[e].row(k + 1) = Dinv.row(k);
     dN_[e].row(0) = -(Dinv.row(0) + Dinv.row(1) + Dinv.row(2));
     volume_[e] = Dm.determinant() / 6.0;
-    const double k = problem.regions[tet_setup_[e]].material.k;
-    for (int a : t) {
-      node_volume_[a] += volume_[e] / 4.0;
-      node_k_[a] += k * volume_[e] / 4.0;
-    }
-  }
-  for (int a = 0; a < nn; ++a) {
-    if (node_volume_[a] > 0.0) node_k_[a] /= node_volume_[a];
   }
 
-  // Tets around each node.
-  node_tet_ptr_.assign(nn + 1, 0);
-  for (const auto& t : mesh.tets)
-    for (int a : t) ++node_tet_ptr_[a + 1];
-  for (int a = 0; a < nn; ++a) node_tet_ptr_[a + 1] += node_tet_ptr_[a];
-  node_tets_.resize(node_tet_ptr_[nn]);
-  {
-    std::vector<int> fill(node_tet_ptr_.begin(), node_tet_ptr_.end() - 1);
-    for (int e = 0; e < ne; ++e)
-      for (int a : mesh.tets[e]) node_tets_[fill[a]++] = e;
+  // Volume groups: the tets of each with their weights, and the reverse map.
+  tet_group_ptr_.assign(ne + 1, 0);
+  if (problem.volume_averaging == VolumeAveraging::nodal) {
+    tet_groups_.resize(4 * static_cast<std::size_t>(ne));
+    tet_group_weight_.assign(tet_groups_.size(), 0.25);
+    for (int e = 0; e < ne; ++e) {
+      for (int i = 0; i < 4; ++i) tet_groups_[4 * e + i] = mesh.tets[e][i];
+      tet_group_ptr_[e + 1] = 4 * (e + 1);
+    }
+  } else {
+    tet_groups_ = volume_patches(mesh);
+    tet_group_weight_.assign(tet_groups_.size(), 1.0);
+    for (int e = 0; e < ne; ++e) tet_group_ptr_[e + 1] = e + 1;
   }
+  const int ng = tet_groups_.empty() ? 0 : *std::max_element(tet_groups_.begin(), tet_groups_.end()) + 1;
+  group_tet_ptr_.assign(ng + 1, 0);
+  for (int g : tet_groups_) ++group_tet_ptr_[g + 1];
+  for (int g = 0; g < ng; ++g) group_tet_ptr_[g + 1] += group_tet_ptr_[g];
+  group_tets_.resize(group_tet_ptr_[ng]);
+  group_tet_weight_.resize(group_tet_ptr_[ng]);
+  group_volume_.assign(ng, 0.0);
+  group_k_.assign(ng, 0.0);
+  {
+    std::vector<int> fill(group_tet_ptr_.begin(), group_tet_ptr_.end() - 1);
+    for (int e = 0; e < ne; ++e) {
+      const double k = problem.regions[tet_setup_[e]].material.k;
+      for (int q = tet_group_ptr_[e]; q < tet_group_ptr_[e + 1]; ++q) {
+        const int g = tet_groups_[q];
+        const double w = tet_group_weight_[q];
+        group_tets_[fill[g]] = e;
+        group_tet_weight_[fill[g]++] = w;
+        group_volume_[g] += w * volume_[e];
+        group_k_[g] += w * k * volume_[e];
+      }
+    }
+  }
+  for (int g = 0; g < ng; ++g)
+    if (group_volume_[g] > 0.0) group_k_[g] /= group_volume_[g];   // 0: a node in no tet
 
   // Equation numbering: node-major, free components only, θ last.
   equation_.assign(3 * nn, 0);
@@ -168,47 +185,57 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
       surface_contacts_.emplace_back(mesh, c, x, carried_);
   }
 
-  // Node-level 2-ring adjacency (the stencil of the averaged nodal volume term): b and c couple
-  // when some node a has both in its 1-ring.
-  std::vector<int> ring_ptr(nn + 1, 0), ring;
+  // Node adjacency: b and c couple when some volume group has both among the nodes of its tets
+  // (every tet lies in a group, so this includes the element stencil). With nodal averaging that
+  // is the 2-ring.
+  std::vector<int> group_node_ptr(group_tet_ptr_.size(), 0), group_nodes;
   {
     std::vector<int> mark(nn, -1);
-    for (int a = 0; a < nn; ++a) {
-      for (int p = node_tet_ptr_[a]; p < node_tet_ptr_[a + 1]; ++p)
-        for (int b : mesh.tets[node_tets_[p]])
-          if (mark[b] != a) {
-            mark[b] = a;
-            ring.push_back(b);
+    for (std::size_t g = 0; g + 1 < group_tet_ptr_.size(); ++g) {
+      for (int q = group_tet_ptr_[g]; q < group_tet_ptr_[g + 1]; ++q)
+        for (int b : mesh.tets[group_tets_[q]])
+          if (mark[b] != static_cast<int>(g)) {
+            mark[b] = static_cast<int>(g);
+            group_nodes.push_back(b);
           }
-      std::sort(ring.begin() + ring_ptr[a], ring.end());
-      ring_ptr[a + 1] = static_cast<int>(ring.size());
+      group_node_ptr[g + 1] = static_cast<int>(group_nodes.size());
     }
+  }
+  std::vector<int> node_group_ptr(nn + 1, 0), node_groups;
+  for (int b : group_nodes) ++node_group_ptr[b + 1];
+  for (int a = 0; a < nn; ++a) node_group_ptr[a + 1] += node_group_ptr[a];
+  node_groups.resize(group_nodes.size());
+  {
+    std::vector<int> fill(node_group_ptr.begin(), node_group_ptr.end() - 1);
+    for (std::size_t g = 0; g + 1 < group_node_ptr.size(); ++g)
+      for (int q = group_node_ptr[g]; q < group_node_ptr[g + 1]; ++q)
+        node_groups[fill[group_nodes[q]]++] = static_cast<int>(g);
   }
   // Columns of the equation pattern (upper triangle: row <= column).
   pattern_.n = num_equations_;
   pattern_.col_ptr.assign(num_equations_ + 1, 0);
-  std::vector<int> mark(nn, -1), two_ring;
+  std::vector<int> mark(nn, -1), stencil;
   std::vector<char> touches_carried(nn, 0);
   std::vector<std::vector<int>> columns(num_equations_);
   for (int b = 0; b < nn; ++b) {
-    two_ring.clear();
-    for (int p = ring_ptr[b]; p < ring_ptr[b + 1]; ++p) {
-      const int a = ring[p];
-      for (int q = ring_ptr[a]; q < ring_ptr[a + 1]; ++q)
-        if (mark[ring[q]] != b) {
-          mark[ring[q]] = b;
-          two_ring.push_back(ring[q]);
+    stencil.clear();
+    for (int p = node_group_ptr[b]; p < node_group_ptr[b + 1]; ++p) {
+      const int g = node_groups[p];
+      for (int q = group_node_ptr[g]; q < group_node_ptr[g + 1]; ++q)
+        if (mark[group_nodes[q]] != b) {
+          mark[group_nodes[q]] = b;
+          stencil.push_back(group_nodes[q]);
         }
     }
-    std::sort(two_ring.begin(), two_ring.end());
+    std::sort(stencil.begin(), stencil.end());
     bool near_carried = false;
-    for (int c : two_ring) near_carried = near_carried || carried_[c];
+    for (int c : stencil) near_carried = near_carried || carried_[c];
     if (near_carried) touches_carried[b] = 1;
     for (int cb = 0; cb < 3; ++cb) {
       const int j = equation_[3 * b + cb];
       if (j < 0) continue;
       auto& col = columns[j];
-      for (int c : two_ring)
+      for (int c : stencil)
         for (int cc = 0; cc < 3; ++cc) {
           const int i = equation_[3 * c + cc];
           if (i >= 0 && i <= j) col.push_back(i);
@@ -362,15 +389,16 @@ void Assembler::add_block(int a, int b, const Eigen::Matrix3d& block, const Eige
 
 bool Assembler::element_loop(const Eigen::Matrix3Xd& x, const LoadValues& loads,
                              Eigen::Matrix3Xd& f_int, UpperMatrix* K, const Eigen::Vector3d&,
-                             const Eigen::Vector3d&, int* bad_element, int* bad_node) const {
+                             const Eigen::Vector3d&, int* bad_element, int* bad_group) const {
   const Mesh& mesh = problem_.mesh;
   const int nn = mesh.num_nodes(), ne = mesh.num_tets();
   f_int.setZero(3, nn);
   *bad_element = -1;
-  *bad_node = -1;
+  *bad_group = -1;
 
-  // Pass 1: current tet volumes and their gradients, nodal volumes v_a.
-  std::vector<double> node_v(nn, 0.0);
+  // Pass 1: current tet volumes and their gradients, group volumes v_g.
+  const int ng = static_cast<int>(group_volume_.size());
+  std::vector<double> group_v(ng, 0.0);
   std::vector<std::array<Eigen::Vector3d, 4>> grad(ne);
   for (int e = 0; e < ne; ++e) {
     const auto& t = mesh.tets[e];
@@ -379,25 +407,26 @@ bool Assembler::element_loop(const Eigen::Matrix3Xd& x, const LoadValues& loads,
     volume_gradient(xe, grad[e].data());
     const double v = (xe[1] - xe[0]).dot(grad[e][1]);   // = (a · (b×c)) / 6
     if (!(v > 0.0) && *bad_element < 0) *bad_element = e;
-    for (int a : t) node_v[a] += v / 4.0;
+    for (int q = tet_group_ptr_[e]; q < tet_group_ptr_[e + 1]; ++q)
+      group_v[tet_groups_[q]] += tet_group_weight_[q] * v;
   }
   if (*bad_element >= 0) return false;
-  // Nodal pressures p_a = U'(J_a), J_a = v_a / V_a.
-  std::vector<double> p(nn, 0.0), dp(nn, 0.0);
-  for (int a = 0; a < nn; ++a) {
-    if (node_volume_[a] <= 0.0) continue;   // node in no tet
-    const double J = node_v[a] / node_volume_[a];
+  // Group pressures p_g = U'(J_g), J_g = v_g / V_g.
+  std::vector<double> p(ng, 0.0), dp(ng, 0.0);
+  for (int g = 0; g < ng; ++g) {
+    if (group_volume_[g] <= 0.0) continue;   // a node in no tet
+    const double J = group_v[g] / group_volume_[g];
     if (!(J > 0.0)) {
-      *bad_node = a;
+      *bad_group = g;
       return false;
     }
-    const Volumetric u = volumetric(node_k_[a], J);
-    p[a] = u.pressure;
-    dp[a] = u.dpressure_dJ;
+    const Volumetric u = volumetric(group_k_[g], J);
+    p[g] = u.pressure;
+    dp[g] = u.dpressure_dJ;
   }
 
   // Pass 2: deviatoric + fibre terms per element, and the volumetric force p̄_e ∇v_e with
-  // p̄_e = Σ_{a∈e} p_a / 4 (the derivative of Σ_a V_a U(v_a/V_a)).
+  // p̄_e = Σ_{g∋e} w_ge p_g (the derivative of Σ_g V_g U(v_g/V_g)).
   Eigen::Matrix<double, 12, 12> Ke;
   for (int e = 0; e < ne; ++e) {
     const auto& t = mesh.tets[e];
@@ -413,7 +442,9 @@ bool Assembler::element_loop(const Eigen::Matrix3Xd& x, const LoadValues& loads,
                                : FibreLoad{};
     const StressTangent st = deviatoric_stress_tangent(region.material, C, fibre_[e], load);
     const double V = volume_[e];
-    const double pbar = 0.25 * (p[t[0]] + p[t[1]] + p[t[2]] + p[t[3]]);
+    double pbar = 0.0;
+    for (int q = tet_group_ptr_[e]; q < tet_group_ptr_[e + 1]; ++q)
+      pbar += tet_group_weight_[q] * p[tet_groups_[q]];
     for (int i = 0; i < 4; ++i)
       f_int.col(t[i]) += V * F * (st.S * dN.row(i).transpose()) + pbar * grad[e][i];
     if (!K) continue;
@@ -436,7 +467,7 @@ bool Assembler::element_loop(const Eigen::Matrix3Xd& x, const LoadValues& loads,
     const Eigen::Matrix<double, 4, 4> G = V * dN * st.S * dN.transpose();
     for (int i = 0; i < 4; ++i)
       for (int j = 0; j < 4; ++j) Ke.block<3, 3>(3 * i, 3 * j).diagonal().array() += G(i, j);
-    // Volumetric: p̄_e times the Hessian of v_e (the rank-one nodal part is added below).
+    // Volumetric: p̄_e times the Hessian of v_e (the rank-one group part is added below).
     Eigen::Vector3d xe[4];
     for (int i = 0; i < 4; ++i) xe[i] = x.col(t[i]);
     volume_hessian(xe, pbar, Ke);
@@ -445,30 +476,30 @@ bool Assembler::element_loop(const Eigen::Matrix3Xd& x, const LoadValues& loads,
   }
   if (!K) return true;
 
-  // Pass 3: Σ_a (U''(J_a)/V_a) g_a g_aᵀ with g_a = ∂v_a/∂x = Σ_{e∋a} ∇v_e / 4 over the 1-ring.
-  std::vector<int> local(nn, -1), ring;
-  std::vector<Eigen::Vector3d> g;
-  for (int a = 0; a < nn; ++a) {
-    if (node_volume_[a] <= 0.0) continue;
-    ring.clear();
-    g.clear();
-    for (int q = node_tet_ptr_[a]; q < node_tet_ptr_[a + 1]; ++q) {
-      const int e = node_tets_[q];
+  // Pass 3: Σ_g (U''(J_g)/V_g) d_g d_gᵀ with d_g = ∂v_g/∂x = Σ_{e∈g} w_ge ∇v_e.
+  std::vector<int> local(nn, -1), group_nodes;
+  std::vector<Eigen::Vector3d> d;
+  for (int g = 0; g < ng; ++g) {
+    if (group_volume_[g] <= 0.0) continue;
+    group_nodes.clear();
+    d.clear();
+    for (int q = group_tet_ptr_[g]; q < group_tet_ptr_[g + 1]; ++q) {
+      const int e = group_tets_[q];
       for (int i = 0; i < 4; ++i) {
         const int b = mesh.tets[e][i];
         if (local[b] < 0) {
-          local[b] = static_cast<int>(ring.size());
-          ring.push_back(b);
-          g.push_back(Eigen::Vector3d::Zero());
+          local[b] = static_cast<int>(group_nodes.size());
+          group_nodes.push_back(b);
+          d.push_back(Eigen::Vector3d::Zero());
         }
-        g[local[b]] += 0.25 * grad[e][i];
+        d[local[b]] += group_tet_weight_[q] * grad[e][i];
       }
     }
-    const double w = dp[a] / node_volume_[a];
-    for (std::size_t i = 0; i < ring.size(); ++i)
-      for (std::size_t j = 0; j < ring.size(); ++j)
-        add_block(ring[i], ring[j], w * g[i] * g[j].transpose(), x, *K);
-    for (int b : ring) local[b] = -1;
+    const double w = dp[g] / group_volume_[g];
+    for (std::size_t i = 0; i < group_nodes.size(); ++i)
+      for (std::size_t j = 0; j < group_nodes.size(); ++j)
+        add_block(group_nodes[i], group_nodes[j], w * d[i] * d[j].transpose(), x, *K);
+    for (int b : group_nodes) local[b] = -1;
   }
   return true;
 }
@@ -478,12 +509,12 @@ bool Assembler::residual(const Eigen::VectorXd& z, const LoadValues& loads, Eige
   const Mesh& mesh = problem_.mesh;
   Eigen::Matrix3Xd x, f_int, f_ext;
   positions(z, loads, x);
-  int bad_e, bad_n;
+  int bad_e, bad_g;
   R.setZero(num_equations_);
-  const bool ok = element_loop(x, loads, f_int, nullptr, axis_n_, axis_c_, &bad_e, &bad_n);
+  const bool ok = element_loop(x, loads, f_int, nullptr, axis_n_, axis_c_, &bad_e, &bad_g);
   if (details) {
     details->min_J_element = bad_e;
-    details->min_J_node = bad_n;
+    details->min_J_group = bad_g;
   }
   if (!ok) return false;
   external_forces(loads, f_ext);
@@ -559,8 +590,8 @@ bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, Upper
   Eigen::Matrix3Xd x, f_int, f_ext;
   positions(z, loads, x);
   std::fill(K.values.begin(), K.values.end(), 0.0);
-  int bad_e, bad_n;
-  if (!element_loop(x, loads, f_int, &K, axis_n_, axis_c_, &bad_e, &bad_n)) return false;
+  int bad_e, bad_g;
+  if (!element_loop(x, loads, f_int, &K, axis_n_, axis_c_, &bad_e, &bad_g)) return false;
   if (!problem_.contacts.empty() || !problem_.springs.empty()) {
     std::vector<NodeInteraction> terms;
     node_interactions(problem_, x, theta(z), true, carried_, terms);

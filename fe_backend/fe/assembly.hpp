@@ -1,10 +1,14 @@
 #pragma once
-// Residual and tangent of the Tet4 model with averaged nodal volumes (Bonet & Burton 1998,
-// LS-DYNA ELFORM 13): the isochoric and fibre terms per element from F, the volumetric energy
-// Σ_a V_a U(v_a / V_a) on nodal volumes v_a = Σ_{e∋a} v_e / 4. The total potential
-//   Π(x) = Σ_e V_e W_dev(F_e) + Σ_a V_a U_a(v_a/V_a) − f_ext · x − M θ − m g · x_G(θ)
-// has gradient R (the residual, f_int − f_ext) and Hessian K (the tangent, symmetric, stencil of
-// the 2-ring of a node through the volumetric term).
+// Residual and tangent of the Tet4 model with averaged volumes: the isochoric and fibre terms per
+// element from F, the volumetric energy Σ_g V_g U(v_g / V_g) on volume groups g, each a weighted
+// sum of tet volumes v_g = Σ_{e∈g} w_ge v_e. Nodal averaging (Bonet & Burton 1998, LS-DYNA
+// ELFORM 13) has a group per node, its tets with weight 1/4; patch averaging a group per patch of
+// face-connected tets (fe::volume_patches), weight 1 (Problem::volume_averaging). The total
+// potential
+//   Π(x) = Σ_e V_e W_dev(F_e) + Σ_g V_g U_g(v_g/V_g) − f_ext · x − M θ − m g · x_G(θ)
+// has gradient R (the residual, f_int − f_ext) and Hessian K (the tangent, symmetric; the
+// volumetric term couples all nodes of a group: the 2-ring of a node with nodal averaging, the
+// nodes of the patches around it with patch averaging).
 //
 // Unknowns: the free displacement components (Dirichlet components are eliminated) and, with a
 // rigid hinge, θ as the last unknown. Carried nodes follow x = c + R(θ)(X − c), so their force
@@ -37,7 +41,7 @@ struct ResidualDetails {
   double hinge_reaction = 0.0;       // moment the hinge must supply (N·mm): Σ t_a·r_a − t_G·m g
   double external_force_norm = 0.0;  // ||f_ext||_inf over all dofs (N)
   int min_J_element = -1;            // first element with det F <= 0 (failure), else -1
-  int min_J_node = -1;               // first node with v_a <= 0, else -1
+  int min_J_group = -1;              // first volume group (node or patch) with v_g <= 0, else -1
 };
 
 class Assembler {
@@ -63,7 +67,7 @@ class Assembler {
   double stop_stiffness(double theta) const;
 
   // R(z). In angle mode the θ equation is satisfied by construction (θ = z[θ] is set by the
-  // caller) and its residual is 0. Returns false when an element or nodal volume is inverted.
+  // caller) and its residual is 0. Returns false when an element or a group volume is inverted.
   bool residual(const Eigen::VectorXd& z, const LoadValues& loads, Eigen::VectorXd& R,
                 ResidualDetails* details = nullptr) const;
   // K(z) = ∂R/∂z into `K` (which must be a copy of pattern()). Returns false when inverted.
@@ -80,7 +84,7 @@ class Assembler {
   struct Kinematics;
   bool element_loop(const Eigen::Matrix3Xd& x, const LoadValues& loads, Eigen::Matrix3Xd& f_int,
                     UpperMatrix* K, const Eigen::Vector3d& n, const Eigen::Vector3d& c,
-                    int* bad_element, int* bad_node) const;
+                    int* bad_element, int* bad_group) const;
   void external_forces(const LoadValues& loads, Eigen::Matrix3Xd& f_ext) const;
   void add_block(int a, int b, const Eigen::Matrix3d& block, const Eigen::Matrix3Xd& x,
                  UpperMatrix& K) const;
@@ -94,9 +98,13 @@ class Assembler {
   std::vector<Eigen::Vector3d> fibre_; // per tet, unit
   std::vector<Eigen::Matrix<double, 4, 3>> dN_;   // reference shape gradients per tet
   std::vector<double> volume_;         // reference tet volumes
-  std::vector<double> node_volume_;    // V_a
-  std::vector<double> node_k_;         // volume-weighted bulk modulus per node
-  std::vector<int> node_tet_ptr_, node_tets_;   // tets around each node
+  // Volume groups (nodes or patches) in both directions, with the weights w_ge.
+  std::vector<int> group_tet_ptr_, group_tets_;      // tets of each group
+  std::vector<double> group_tet_weight_;
+  std::vector<int> tet_group_ptr_, tet_groups_;      // groups of each tet
+  std::vector<double> tet_group_weight_;
+  std::vector<double> group_volume_;   // V_g
+  std::vector<double> group_k_;        // volume-weighted bulk modulus per group
   Eigen::Vector3d axis_n_ = Eigen::Vector3d::UnitZ(), axis_c_ = Eigen::Vector3d::Zero();
   std::vector<SurfaceContactSearch> surface_contacts_;   // one per Problem::surface_contacts
   UpperMatrix pattern_;

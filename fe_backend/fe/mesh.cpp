@@ -434,6 +434,93 @@ Mesh read_gmsh(const std::filesystem::path& path) {
   return mesh;
 }
 
+std::vector<int> volume_patches(const Mesh& mesh, int tets_per_patch) {
+  if (tets_per_patch < 1) throw std::invalid_argument("volume_patches: tets_per_patch must be >= 1");
+  const int ne = mesh.num_tets();
+  // Face neighbours: sort the faces by their node triples; an interior face appears twice.
+  std::vector<std::array<int, 4>> neighbour(ne, {-1, -1, -1, -1});
+  {
+    struct Face {
+      std::array<int, 3> nodes;
+      int tet, local;
+    };
+    std::vector<Face> faces;
+    faces.reserve(4 * static_cast<std::size_t>(ne));
+    for (int e = 0; e < ne; ++e)
+      for (int f = 0; f < 4; ++f) {
+        Face face{{}, e, f};
+        for (int i = 0, q = 0; i < 4; ++i)
+          if (i != f) face.nodes[q++] = mesh.tets[e][i];
+        std::sort(face.nodes.begin(), face.nodes.end());
+        faces.push_back(face);
+      }
+    std::sort(faces.begin(), faces.end(), [](const Face& a, const Face& b) {
+      return a.nodes != b.nodes ? a.nodes < b.nodes : a.tet < b.tet;
+    });
+    for (std::size_t i = 0; i + 1 < faces.size(); ++i)
+      if (faces[i].nodes == faces[i + 1].nodes) {
+        neighbour[faces[i].tet][faces[i].local] = faces[i + 1].tet;
+        neighbour[faces[i + 1].tet][faces[i + 1].local] = faces[i].tet;
+      }
+  }
+  std::vector<int> patch(ne, -1), size;
+  std::vector<int> members, nodes;
+  for (int seed = 0; seed < ne; ++seed) {
+    if (patch[seed] >= 0) continue;
+    const int id = static_cast<int>(size.size());
+    members.assign(1, seed);
+    nodes.assign(mesh.tets[seed].begin(), mesh.tets[seed].end());
+    patch[seed] = id;
+    while (static_cast<int>(members.size()) < tets_per_patch) {
+      int best = -1, best_new = 5;
+      for (int m : members)
+        for (int u : neighbour[m]) {
+          if (u < 0 || patch[u] >= 0 || mesh.tet_region[u] != mesh.tet_region[seed]) continue;
+          int added = 0;
+          for (int a : mesh.tets[u]) added += std::find(nodes.begin(), nodes.end(), a) == nodes.end();
+          if (added < best_new || (added == best_new && u < best)) {
+            best = u;
+            best_new = added;
+          }
+        }
+      if (best < 0) break;
+      patch[best] = id;
+      members.push_back(best);
+      for (int a : mesh.tets[best])
+        if (std::find(nodes.begin(), nodes.end(), a) == nodes.end()) nodes.push_back(a);
+    }
+    size.push_back(static_cast<int>(members.size()));
+  }
+  // Small patches (a region's leftovers) would each constrain their volume almost like a single
+  // locking tet: merge them into a neighbour.
+  std::vector<std::vector<int>> tets_of(size.size());
+  for (int e = 0; e < ne; ++e) tets_of[patch[e]].push_back(e);
+  for (std::size_t p = 0; p < tets_of.size(); ++p) {
+    if (tets_of[p].empty() || 2 * static_cast<int>(tets_of[p].size()) >= tets_per_patch) continue;
+    int target = -1;
+    for (int e : tets_of[p])
+      for (int u : neighbour[e]) {
+        if (u < 0 || patch[u] == static_cast<int>(p) || mesh.tet_region[u] != mesh.tet_region[e]) continue;
+        const int q = patch[u];
+        if (target < 0 || tets_of[q].size() < tets_of[target].size() ||
+            (tets_of[q].size() == tets_of[target].size() && q < target))
+          target = q;
+      }
+    if (target < 0) continue;   // an isolated piece of its region: keep it as it is
+    for (int e : tets_of[p]) patch[e] = target;
+    tets_of[target].insert(tets_of[target].end(), tets_of[p].begin(), tets_of[p].end());
+    tets_of[p].clear();
+  }
+  // Number the patches by their lowest tet.
+  std::vector<int> number(size.size(), -1);
+  int count = 0;
+  for (int e = 0; e < ne; ++e) {
+    if (number[patch[e]] < 0) number[patch[e]] = count++;
+    patch[e] = number[patch[e]];
+  }
+  return patch;
+}
+
 Mesh box_mesh(const Eigen::Vector3d& lower, const Eigen::Vector3d& upper, int nx, int ny, int nz) {
   if (nx < 1 || ny < 1 || nz < 1) throw std::invalid_argument("box_mesh: the divisions must be >= 1");
   if (!((upper - lower).minCoeff() > 0.0)) throw std::invalid_argument("box_mesh: upper must exceed lower in x, y and z");

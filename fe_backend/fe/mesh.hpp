@@ -35,6 +35,14 @@ double tet_volume(const Eigen::Matrix3Xd& nodes, const std::array<int, 4>& tet);
 // indices or a region index without a name.
 void check_mesh(const Mesh& mesh);
 
+// Patches of face-connected tets of one region, about `tets_per_patch` each: the volume groups of
+// the patch-averaged volumetric energy (assembly.hpp, docs/fe.md §1). A patch grows from the
+// lowest-numbered free tet by the face neighbour that adds the fewest new nodes (compact patches
+// keep the matrix stencil small); a patch that ends with fewer than half the target is merged
+// into its smallest face neighbour of the same region. Deterministic. Returns the patch of each
+// tet; patches are numbered 0, 1, ... in the order of their lowest tet.
+std::vector<int> volume_patches(const Mesh& mesh, int tets_per_patch = 6);
+
 // Gmsh .msh 4.1 ASCII: 4-node tets (type 4) become elements, their physical volume groups regions;
 // physical surface/curve/point groups become node_sets (and face_sets for triangles).
 // Errors name the file and line.

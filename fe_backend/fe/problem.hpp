@@ -131,8 +131,18 @@ struct LoadStep {
   int increments = 10;                           // initial number of equal increments
 };
 
+// Over what the volumetric energy U(J) is evaluated (assembly.hpp, docs/fe.md §1). Both keep a
+// Tet4 mesh free of volumetric locking at k/μ ≈ 470; they differ in the matrix stencil.
+enum class VolumeAveraging {
+  nodal,   // one volume per node, v_a = Σ_{e∋a} v_e / 4 (Bonet & Burton 1998): the 2-ring stencil
+  patch,   // one volume per patch of about six face-connected tets (fe::volume_patches): the mean
+           // dilatation of the patch, as in F-bar patches (de Souza Neto et al. 2005); the
+           // stencil of the patch nodes, with less fill in the factor (docs/fe.md §8)
+};
+
 struct Problem {
   Mesh mesh;
+  VolumeAveraging volume_averaging = VolumeAveraging::nodal;
   std::vector<RegionSetup> regions;              // one per mesh region, any order (by name)
   std::vector<Eigen::Vector3d> tet_fibre;        // optional per-tet fibre field (overrides region)
   std::vector<DirichletCondition> dirichlet;

@@ -135,7 +135,7 @@ Mesh read_mesh(const Reader& r, const toml::table& root) {
   if (!n) r.fail(&root, "missing [mesh] table");
   const toml::table& m = r.table(*n, "[mesh]");
   if (m.get("file")) {
-    r.check_keys(m, {"file"}, "[mesh]");
+    r.check_keys(m, {"file", "volume_averaging"}, "[mesh]");
     std::filesystem::path file = r.string(m, "file", "[mesh]");
     if (file.is_relative()) file = r.path().parent_path() / file;
     try {
@@ -146,7 +146,8 @@ Mesh read_mesh(const Reader& r, const toml::table& root) {
   }
   const std::string generator = m.get("generator") ? r.string(m, "generator", "[mesh]") : "";
   if (generator == "box") {
-    r.check_keys(m, {"generator", "lower", "upper", "divisions"}, "[mesh] (box)");
+    r.check_keys(m, {"generator", "lower", "upper", "divisions", "volume_averaging"},
+                 "[mesh] (box)");
     const Eigen::Vector3d lo = r.vector3(m, "lower", "[mesh]"), hi = r.vector3(m, "upper", "[mesh]");
     const Eigen::Vector3d d = r.vector3(m, "divisions", "[mesh]");
     try {
@@ -158,7 +159,7 @@ Mesh read_mesh(const Reader& r, const toml::table& root) {
   }
   if (generator == "spindle") {
     r.check_keys(m, {"generator", "length", "belly_radius", "tendon_radius", "tendon_fraction",
-                     "transition_fraction", "refinement"},
+                     "transition_fraction", "refinement", "volume_averaging"},
                  "[mesh] (spindle)");
     SpindleOptions o;
     o.length = r.number_or(m, "length", o.length, "[mesh]");
@@ -174,6 +175,17 @@ Mesh read_mesh(const Reader& r, const toml::table& root) {
     }
   }
   r.fail(&m, "[mesh] needs file = \"....msh\" or generator = \"box\" | \"spindle\"");
+}
+
+// [mesh] volume_averaging = "nodal" (default) | "patch" (docs/fe.md §1).
+VolumeAveraging read_volume_averaging(const Reader& r, const toml::table& root) {
+  const toml::table& m = *root.get("mesh")->as_table();   // read_mesh checked it
+  if (!m.get("volume_averaging")) return VolumeAveraging::nodal;
+  const std::string v = r.string(m, "volume_averaging", "[mesh]");
+  if (v == "nodal") return VolumeAveraging::nodal;
+  if (v == "patch") return VolumeAveraging::patch;
+  r.fail(m.get("volume_averaging"),
+         "[mesh].volume_averaging must be \"nodal\" or \"patch\", not \"" + v + "\"");
 }
 
 }  // namespace
@@ -193,6 +205,7 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
   ProblemFile out;
   Problem& p = out.problem;
   p.mesh = read_mesh(r, root);
+  p.volume_averaging = read_volume_averaging(r, root);
 
   const auto regions = r.tables(root, "region");
   if (regions.empty()) r.fail(&root, "no [[region]] tables: every mesh region needs a material");

@@ -77,8 +77,11 @@ int system_function(N_Vector u, N_Vector f, void* user_data) {
   if (!ok || !R.allFinite()) {
     ctx->error = details.min_J_element >= 0
                      ? "element " + std::to_string(details.min_J_element) + " inverted"
-                 : details.min_J_node >= 0
-                     ? "nodal volume of node " + std::to_string(details.min_J_node) + " inverted"
+                 : details.min_J_group >= 0
+                     ? (ctx->assembler->problem().volume_averaging == VolumeAveraging::nodal
+                            ? "nodal volume of node "
+                            : "volume of patch ") +
+                           std::to_string(details.min_J_group) + " inverted"
                      : "residual is not finite";
     return 1;   // recoverable: KINSOL backtracks or gives up; the increment is then cut back
   }
