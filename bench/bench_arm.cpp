@@ -1,5 +1,5 @@
 // bench_arm [coarse|medium|fine ...] [--prestretch an=..,...] [--pieces N] [--held] [--reuse]
-//           [--max-hinge-step DEG] [--pt-decay D] [--crawl N] [--verbose]
+//           [--max-hinge-step DEG] [--pt-decay D] [--crawl N] [--volumes nodal|patch] [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
 // solves, peak RSS, and the time per Newton iteration split into assembly, factorization and
@@ -10,6 +10,7 @@
 // steps' trust region on the elbow angle (SolverOptions::max_hinge_step; 0: off); --pt-decay D:
 // the pseudo-transient shift's decay per iteration (SolverOptions::pseudo_transient_decay);
 // --crawl N: the pseudo-transient crawl test's window (SolverOptions::crawl_window; 0: off).
+// --volumes nodal|patch: the volume averaging (ProtocolOptions::volume_averaging).
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -29,6 +30,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> levels;
   std::string pre = "an=0.41137,bi=0.1574,ba=0.35413,br=0.19412,tr=0.4252";
   bool verbose = false, free_ramp = true, reuse = false;
+  fe::VolumeAveraging averaging = arm::ProtocolOptions{}.volume_averaging;
   int pieces = arm::ProtocolOptions{}.activation_pieces;
   double max_hinge_step_deg = arm::ProtocolOptions{}.solver.max_hinge_step * 180.0 / M_PI;
   double pt_decay = arm::ProtocolOptions{}.solver.pseudo_transient_decay;
@@ -43,6 +45,14 @@ int main(int argc, char** argv) {
     else if (a == "--max-hinge-step" && i + 1 < argc) max_hinge_step_deg = std::atof(argv[++i]);
     else if (a == "--pt-decay" && i + 1 < argc) pt_decay = std::atof(argv[++i]);
     else if (a == "--crawl" && i + 1 < argc) crawl_window = std::atoi(argv[++i]);
+    else if (a == "--volumes" && i + 1 < argc) {
+      const std::string v = argv[++i];
+      if (v != "nodal" && v != "patch") {
+        std::fprintf(stderr, "bench_arm: --volumes takes nodal or patch, not '%s'\n", v.c_str());
+        return 2;
+      }
+      averaging = v == "nodal" ? fe::VolumeAveraging::nodal : fe::VolumeAveraging::patch;
+    }
     else levels.push_back(a);
   }
   if (levels.empty()) levels = {"coarse"};
@@ -62,6 +72,7 @@ int main(int argc, char** argv) {
       po.solver.max_hinge_step = max_hinge_step_deg * M_PI / 180.0;
       po.solver.pseudo_transient_decay = pt_decay;
       po.solver.crawl_window = crawl_window;
+      po.volume_averaging = averaging;
       const arm::ProtocolSummary s = arm::run_protocol(model, p, po);
       int newton = 0, solves = 0;
       double assembly = 0, factorization = 0, solve = 0;

@@ -11,6 +11,8 @@
 //                             (SolverOptions::pseudo_transient_decay)
 //   bench_fe --crawl N ...    the pseudo-transient crawl test's window
 //                             (SolverOptions::crawl_window; 0: off)
+//   bench_fe --volumes nodal|patch ...  the volume averaging (Problem::volume_averaging; default
+//                             patch)
 //   BENCH_FE_VERBOSE=1 bench_fe ...   also one line per increment on stderr
 // Isometric (both ends held): the wide belly pulls its narrow ends onto the descending limb of the
 // active force–length curve (λ_s up to 1.55 at 25k tets), where the fibre law loses stability
@@ -83,6 +85,7 @@ Problem spindle_problem(double refinement, bool isometric) {
 int main(int argc, char** argv) {
   std::vector<double> targets;
   bool isometric = true, reuse = false;
+  VolumeAveraging averaging = Problem{}.volume_averaging;
   double pt_decay = SolverOptions{}.pseudo_transient_decay;
   int crawl_window = SolverOptions{}.crawl_window;
   for (int i = 1; i < argc; ++i) {
@@ -92,6 +95,15 @@ int main(int argc, char** argv) {
     }
     if (std::string(argv[i]) == "--reuse") {
       reuse = true;
+      continue;
+    }
+    if (std::string(argv[i]) == "--volumes" && i + 1 < argc) {
+      const std::string v = argv[++i];
+      if (v != "nodal" && v != "patch") {
+        std::fprintf(stderr, "bench_fe: --volumes takes nodal or patch, not '%s'\n", v.c_str());
+        return 2;
+      }
+      averaging = v == "nodal" ? VolumeAveraging::nodal : VolumeAveraging::patch;
       continue;
     }
     if (std::string(argv[i]) == "--pt-decay" && i + 1 < argc) {
@@ -104,14 +116,15 @@ int main(int argc, char** argv) {
     }
     const double n = std::atof(argv[i]);
     if (!(n >= 100)) {
-      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic, --reuse, --pt-decay D or --crawl N\n", argv[i]);
+      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic, --reuse, --volumes V, --pt-decay D or --crawl N\n", argv[i]);
       return 2;
     }
     targets.push_back(n);
   }
   if (targets.empty()) targets = {5000, 50000, 200000};
-  std::printf("spindle, %s%s\n", isometric ? "isometric (both ends held)" : "isotonic (insertion free)",
-              reuse ? ", factorizations reused" : "");
+  std::printf("spindle, %s, %s volumes%s\n",
+              isometric ? "isometric (both ends held)" : "isotonic (insertion free)",
+              averaging == VolumeAveraging::patch ? "patch" : "nodal", reuse ? ", factorizations reused" : "");
   std::printf("%9s %7s %8s %10s %6s %6s %8s %9s %9s %9s %6s %8s %8s\n", "tets", "nodes", "eqs",
               "nnz(K)", "incr", "newton", "it/incr", "asm s/it", "fac s/it", "sol s/it", "asm%",
               "total s", "VmHWM MB");
@@ -123,6 +136,7 @@ int main(int argc, char** argv) {
       refinement *= std::cbrt(target / p.mesh.num_tets());
       p = spindle_problem(refinement, isometric);
     }
+    p.volume_averaging = averaging;
     SolverOptions options;
     options.growth_factor = 1.0;   // the ramp stays at its 10 increments
     options.reuse_factorization = reuse;

@@ -26,7 +26,7 @@ TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
   const ArmBackendOptions o =
       parse_arm_backend_options(
           "medium,rtol=1e-7,atol=0.05,pieces=4,increments=6,contact_k=250,no-bands,no-muscle-contact,"
-          "max_hinge_step_deg=3,contact_smoothing=0.1,pt_decay=0.7,crawl=7");
+          "max_hinge_step_deg=3,contact_smoothing=0.1,pt_decay=0.7,crawl=7,volumes=patch");
   EXPECT_EQ(o.level, MeshLevel::medium);
   EXPECT_DOUBLE_EQ(o.protocol.solver.residual_tolerance, 1e-7);
   EXPECT_DOUBLE_EQ(o.protocol.solver.absolute_residual_tolerance, 0.05);
@@ -34,6 +34,7 @@ TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
   EXPECT_DOUBLE_EQ(o.protocol.contact_smoothing, 0.1);
   EXPECT_DOUBLE_EQ(o.protocol.solver.pseudo_transient_decay, 0.7);
   EXPECT_EQ(o.protocol.solver.crawl_window, 7);
+  EXPECT_EQ(o.protocol.volume_averaging, prestretch::fe::VolumeAveraging::patch);
   EXPECT_EQ(o.protocol.activation_pieces, 4);
   EXPECT_EQ(o.protocol.increments, 6);
   EXPECT_DOUBLE_EQ(o.protocol.contact_stiffness, 250.0);
@@ -47,6 +48,7 @@ TEST(ArmBackendOptions, DefaultsAreTheProtocolDefaults) {
   const ProtocolOptions defaults;
   EXPECT_EQ(o.level, MeshLevel::coarse);
   EXPECT_EQ(o.protocol.activation_pieces, defaults.activation_pieces);
+  EXPECT_EQ(o.protocol.volume_averaging, defaults.volume_averaging);
   EXPECT_DOUBLE_EQ(o.protocol.solver.absolute_residual_tolerance,
                    defaults.solver.absolute_residual_tolerance);
 }
@@ -58,6 +60,7 @@ TEST(ArmBackendOptions, BadItemsAreNamed) {
   EXPECT_NE(error_of("max_hinge_step_deg=-2").find("max_hinge_step_deg must be >= 0"), std::string::npos);
   EXPECT_NE(error_of("pt_decay=1.5").find("pt_decay must be in (0, 1]"), std::string::npos);
   EXPECT_NE(error_of("crawl=2.5").find("crawl must be a whole number >= 0"), std::string::npos);
+  EXPECT_NE(error_of("volumes=hex").find("volumes must be nodal or patch, not 'hex'"), std::string::npos);
   EXPECT_NE(error_of("rtol=-1").find("rtol must be >= 0"), std::string::npos);
   EXPECT_NE(error_of("rtol=abc").find("option 'rtol' needs a number, got 'abc'"), std::string::npos);
   EXPECT_NE(error_of("speed=3").find("unknown option 'speed=3'"), std::string::npos);

@@ -13,6 +13,7 @@ test -s "$work/vtu/step.pvd"
 ls "$work/vtu"/step_*.vtu >/dev/null
 grep -q '"converged": true' "$work/summary.json"
 grep -q '"reaction_force_N"' "$work/summary.json"
+grep -q '"volume_averaging": "patch"' "$work/summary.json"
 
 sed 's/^preset = "muscle"/preset = "muscle"\nbulk = 3/' "$root/examples/fe/box_tension.toml" > "$work/bad.toml"
 if "$bin" fe run "$work/bad.toml" --out "$work/bad.json" 2> "$work/err.txt"; then

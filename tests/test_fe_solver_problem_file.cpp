@@ -16,6 +16,7 @@ generator = "box"
 lower = [0.0, 0.0, 0.0]
 upper = [10.0, 2.0, 2.0]
 divisions = [4, 1, 1]
+volume_averaging = "nodal"
 
 [[region]]
 name = "solid"
@@ -68,6 +69,10 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   EXPECT_DOUBLE_EQ(f.problem.regions[0].material.C1, 0.05);                        // override
   EXPECT_DOUBLE_EQ(f.problem.regions[0].material.C3, MaterialParameters::tendon().C3);   // preset
   EXPECT_EQ(f.problem.mesh.num_tets(), 4 * 6);
+  EXPECT_EQ(f.problem.volume_averaging, VolumeAveraging::nodal);
+  EXPECT_EQ(parse_problem(replace(kValid, "volume_averaging = \"nodal\"\n", ""), "p.toml")
+                .problem.volume_averaging,
+            Problem{}.volume_averaging);
   ASSERT_EQ(f.problem.steps.size(), 1u);
   EXPECT_EQ(f.problem.steps[0].increments, 2);
   EXPECT_DOUBLE_EQ(f.problem.steps[0].fibre.at("solid").prestretch, 0.01);
@@ -84,13 +89,13 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
 
 TEST(FeProblemFile, UnknownKeyNamesKeyAndLine) {
   const std::string e = error_of(replace(kValid, "C1 = 0.05", "C1 = 0.05\nstifness = 3"));
-  EXPECT_NE(e.find("p.toml:12"), std::string::npos) << e;
+  EXPECT_NE(e.find("p.toml:13"), std::string::npos) << e;
   EXPECT_NE(e.find("stifness"), std::string::npos) << e;
 }
 
 TEST(FeProblemFile, NonPositiveParameterNamesIt) {
   const std::string e = error_of(replace(kValid, "C1 = 0.05", "C1 = -0.05"));
-  EXPECT_NE(e.find("p.toml:11"), std::string::npos) << e;
+  EXPECT_NE(e.find("p.toml:12"), std::string::npos) << e;
   EXPECT_NE(e.find("C1"), std::string::npos) << e;
   EXPECT_NE(e.find("positive"), std::string::npos) << e;
 }
@@ -98,7 +103,7 @@ TEST(FeProblemFile, NonPositiveParameterNamesIt) {
 TEST(FeProblemFile, MissingGroupsAndRegionsAreNamed) {
   std::string e = error_of(replace(kValid, "set = \"xmin\"", "set = \"origin\""));
   EXPECT_NE(e.find("origin"), std::string::npos) << e;
-  EXPECT_NE(e.find("p.toml:15"), std::string::npos) << e;
+  EXPECT_NE(e.find("p.toml:16"), std::string::npos) << e;
   e = error_of(replace(kValid, "name = \"solid\"", "name = \"belly\""));
   EXPECT_NE(e.find("belly"), std::string::npos) << e;
   EXPECT_NE(e.find("solid"), std::string::npos) << e;   // lists the regions there are
@@ -123,6 +128,9 @@ TEST(FeProblemFile, OtherBadInput) {
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "crawl_window = 12", "crawl_window = -1"))
                 .find("crawl_window must be >= 0"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "volume_averaging = \"nodal\"", "volume_averaging = \"hex\""))
+                .find("p.toml:7: [mesh].volume_averaging must be \"nodal\" or \"patch\", not \"hex\""),
             std::string::npos);
   EXPECT_NE(error_of("[mesh\n").find("p.toml:1"), std::string::npos);   // TOML syntax
   EXPECT_NE(error_of(replace(kValid, "generator = \"box\"", "file = \"missing.msh\"\nx = 1"))

@@ -73,6 +73,10 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       o.protocol.solver.pseudo_transient_decay = number(key, value);
       if (!(o.protocol.solver.pseudo_transient_decay > 0 && o.protocol.solver.pseudo_transient_decay <= 1))
         throw std::invalid_argument("arm backend: pt_decay must be in (0, 1] (1: off)");
+    } else if (key == "volumes") {
+      if (value == "nodal") o.protocol.volume_averaging = fe::VolumeAveraging::nodal;
+      else if (value == "patch") o.protocol.volume_averaging = fe::VolumeAveraging::patch;
+      else throw std::invalid_argument("arm backend: volumes must be nodal or patch, not '" + value + "'");
     } else if (key == "crawl") {
       const double window = number(key, value);
       if (!(window >= 0 && window == std::floor(window)))
@@ -81,7 +85,8 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
     } else {
       throw std::invalid_argument("arm backend: unknown option '" + item +
                                   "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, pieces=, increments=, contact_k=, "
-                                  "contact_smoothing=, max_hinge_step_deg=, pt_decay=, crawl=, no-contact, no-bands, no-muscle-contact)");
+                                  "contact_smoothing=, max_hinge_step_deg=, pt_decay=, crawl=, volumes=nodal|patch, no-contact, no-bands, "
+                                  "no-muscle-contact)");
     }
     if (end >= s.size()) break;
   }

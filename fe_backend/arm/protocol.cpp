@@ -206,6 +206,7 @@ std::map<std::string, fe::FibreLoad> muscle_loads(const MusclePart& m, double be
 fe::Problem arm_problem(const ArmModel& model, const ProtocolOptions& options) {
   fe::Problem p;
   p.mesh = model.mesh;
+  p.volume_averaging = options.volume_averaging;
   const fe::Mesh& mesh = p.mesh;
   // Materials per region (paper Table 2): belly muscle, transition zone, tendon.
   std::set<std::string> expected;

@@ -37,6 +37,8 @@ struct StepRecord;
 struct ProtocolOptions {
   fe::SolverOptions solver = arm_solver_options();   // Newton tolerances, cut-back (callbacks unused)
   int increments = 4;                            // initial increments per load step
+  // The volumetric energy per node or per patch of tets (fe::VolumeAveraging, docs/fe.md §1).
+  fe::VolumeAveraging volume_averaging = fe::VolumeAveraging::nodal;
   Eigen::Vector3d gravity{0.0, -9810.0, 0.0};    // mm/s²: humerus vertical, gravity along −y
   // Penalty contact with the bone capsules: k_c per node (N/mm). The penetration is f/k_c; the
   // largest nodal contact force of the coarse arm at LS-4/LS-6 is a few N, so 100 N/mm keeps it

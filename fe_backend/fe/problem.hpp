@@ -142,7 +142,7 @@ enum class VolumeAveraging {
 
 struct Problem {
   Mesh mesh;
-  VolumeAveraging volume_averaging = VolumeAveraging::nodal;
+  VolumeAveraging volume_averaging = VolumeAveraging::patch;
   std::vector<RegionSetup> regions;              // one per mesh region, any order (by name)
   std::vector<Eigen::Vector3d> tet_fibre;        // optional per-tet fibre field (overrides region)
   std::vector<DirichletCondition> dirichlet;

@@ -177,10 +177,10 @@ Mesh read_mesh(const Reader& r, const toml::table& root) {
   r.fail(&m, "[mesh] needs file = \"....msh\" or generator = \"box\" | \"spindle\"");
 }
 
-// [mesh] volume_averaging = "nodal" (default) | "patch" (docs/fe.md §1).
+// [mesh] volume_averaging = "nodal" | "patch" (the default, docs/fe.md §1).
 VolumeAveraging read_volume_averaging(const Reader& r, const toml::table& root) {
   const toml::table& m = *root.get("mesh")->as_table();   // read_mesh checked it
-  if (!m.get("volume_averaging")) return VolumeAveraging::nodal;
+  if (!m.get("volume_averaging")) return Problem{}.volume_averaging;
   const std::string v = r.string(m, "volume_averaging", "[mesh]");
   if (v == "nodal") return VolumeAveraging::nodal;
   if (v == "patch") return VolumeAveraging::patch;
