@@ -10,6 +10,7 @@
 #include <functional>
 #include <sstream>
 #include <map>
+#include <random>
 #include <set>
 #include <string>
 #include <unistd.h>
@@ -193,11 +194,25 @@ TEST(FeMesh, SpindleHasRegionsSetsAndScales) {
 
 // Volume patches (the groups of patch averaging): a partition of the tets into face-connected
 // pieces of one region each, numbered by their lowest tet, between half and about one and a
-// half times the target size, the same on every call.
+// half times the target size, the same on every call. The generator meshes number their tets
+// hexahedron by hexahedron (prism pair by prism pair), so their patches come out whole; a
+// shuffled tet order gives irregular patches and leftovers to merge, as an unstructured mesh
+// would.
 TEST(FeMesh, VolumePatchesPartitionIntoFaceConnectedPiecesOfOneRegion) {
   const fe::Mesh box = fe::box_mesh(Vector3d::Zero(), Vector3d(6, 4, 5), 6, 4, 5);
   const fe::Mesh spindle = fe::spindle_mesh(fe::SpindleOptions{});
-  for (const fe::Mesh* m : {&box, &spindle}) {
+  fe::Mesh shuffled = spindle;
+  {
+    std::vector<int> order(spindle.num_tets());
+    for (std::size_t i = 0; i < order.size(); ++i) order[i] = static_cast<int>(i);
+    std::mt19937 rng(5);
+    std::shuffle(order.begin(), order.end(), rng);
+    for (std::size_t i = 0; i < order.size(); ++i) {
+      shuffled.tets[i] = spindle.tets[order[i]];
+      shuffled.tet_region[i] = spindle.tet_region[order[i]];
+    }
+  }
+  for (const fe::Mesh* m : {&box, &spindle, static_cast<const fe::Mesh*>(&shuffled)}) {
     const std::vector<int> patch = fe::volume_patches(*m);
     ASSERT_EQ(patch.size(), m->tets.size());
     EXPECT_EQ(patch, fe::volume_patches(*m));
@@ -244,6 +259,8 @@ TEST(FeMesh, VolumePatchesPartitionIntoFaceConnectedPiecesOfOneRegion) {
     }
     EXPECT_GE(smallest, 3);
     EXPECT_LE(largest, 9);
+    if (m != &shuffled) EXPECT_EQ(smallest, 6);
+    if (m != &shuffled) EXPECT_EQ(largest, 6);
     // About one patch per six tets: as many volume constraints as nodes, like nodal averaging.
     EXPECT_NEAR(double(m->num_tets()) / count, 6.0, 1.0);
   }

@@ -498,6 +498,15 @@ TEST(FeSolver, CrawlTestProjectsTheGeometricRate) {
   std::vector<double> fast;
   for (int k = 0; k <= 10; ++k) fast.push_back(std::pow(0.5, k));
   EXPECT_FALSE(crawling(fast, 10, target, 20));
+  // A fast rate whose projection overruns a small budget: stopping it would throw away an
+  // attempt that is about to converge.
+  std::vector<double> newton_like;
+  for (int k = 0; k <= 10; ++k) newton_like.push_back(std::pow(0.38, k));
+  const double newton_like_total = std::log(1e-8) / std::log(0.38);   // 19.1
+  EXPECT_GT(newton_like_total, 15.0);
+  EXPECT_FALSE(crawling(newton_like, 10, 1e-8, 15, &rate, &needed));
+  EXPECT_NEAR(rate, 0.38, 1e-12);
+  EXPECT_NEAR(10.0 + needed, newton_like_total, 1e-9);
 }
 
 TEST(FeSolver, CrawlingPseudoTransientIsCutBackEarly) {

@@ -38,6 +38,8 @@ struct ProtocolOptions {
   fe::SolverOptions solver = arm_solver_options();   // Newton tolerances, cut-back (callbacks unused)
   int increments = 4;                            // initial increments per load step
   // The volumetric energy per node or per patch of tets (fe::VolumeAveraging, docs/fe.md §1).
+  // Nodal: the DOE and calibration were computed with it, and over the 16-point robustness sample
+  // patches converged at 15 points of 16 with more Newton iterations (docs/arm.md).
   fe::VolumeAveraging volume_averaging = fe::VolumeAveraging::nodal;
   Eigen::Vector3d gravity{0.0, -9810.0, 0.0};    // mm/s²: humerus vertical, gravity along −y
   // Penalty contact with the bone capsules: k_c per node (N/mm). The penetration is f/k_c; the

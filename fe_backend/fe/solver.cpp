@@ -397,7 +397,7 @@ bool crawling(const std::vector<double>& norms, int window, double target, int i
   const double needed = std::log(target / norms[k]) / std::log(rate);
   if (rate_out) *rate_out = rate;
   if (needed_out) *needed_out = needed;
-  return k + needed > iteration_budget;
+  return rate > kCrawlRate && k + needed > iteration_budget;
 }
 
 nlohmann::json StepSummary::to_json() const {

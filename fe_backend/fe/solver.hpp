@@ -148,8 +148,16 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
 // The crawl test of SolverOptions::crawl_window. `norms` holds ||R|| at the start of each
 // iteration so far (the last one is the current residual): true when each of the last `window`
 // iterations lowered it and the geometric rate over them, r = (‖R_k‖/‖R_{k−window}‖)^(1/window),
-// needs more than `iteration_budget − k` further iterations to reach `target`. Where the window
-// qualifies, *rate_out and *needed_out (when given) receive r and that projected count.
+// needs more than `iteration_budget − k` further iterations to reach `target`, and r is above
+// kCrawlRate. Where the window qualifies, *rate_out and *needed_out (when given) receive r and
+// that projected count.
+//
+// A residual that falls faster than kCrawlRate per iteration is not crawling, whatever the
+// projection says: pseudo-transient steps that fast are nearly Newton steps and speed up as the
+// shift decays, so a linear projection is pessimistic. (The 205k-tet spindle's increment to α = 1
+// had an attempt stopped at r = 0.38, 22 iterations short of its budget's end; the crawls this
+// test is for fall by 0.95–0.97, docs/arm.md.)
+constexpr double kCrawlRate = 0.8;
 bool crawling(const std::vector<double>& norms, int window, double target, int iteration_budget,
               double* rate_out = nullptr, double* needed_out = nullptr);
 
