@@ -46,12 +46,12 @@ int main(int argc, char** argv) {
     else if (a == "--pt-decay" && i + 1 < argc) pt_decay = std::atof(argv[++i]);
     else if (a == "--crawl" && i + 1 < argc) crawl_window = std::atoi(argv[++i]);
     else if (a == "--volumes" && i + 1 < argc) {
-      const std::string v = argv[++i];
-      if (v != "nodal" && v != "patch") {
-        std::fprintf(stderr, "bench_arm: --volumes takes nodal or patch, not '%s'\n", v.c_str());
+      const auto named = fe::parse_volume_averaging(argv[++i]);
+      if (!named) {
+        std::fprintf(stderr, "bench_arm: --volumes takes nodal or patch, not '%s'\n", argv[i]);
         return 2;
       }
-      averaging = v == "nodal" ? fe::VolumeAveraging::nodal : fe::VolumeAveraging::patch;
+      averaging = *named;
     }
     else levels.push_back(a);
   }

@@ -98,12 +98,12 @@ int main(int argc, char** argv) {
       continue;
     }
     if (std::string(argv[i]) == "--volumes" && i + 1 < argc) {
-      const std::string v = argv[++i];
-      if (v != "nodal" && v != "patch") {
-        std::fprintf(stderr, "bench_fe: --volumes takes nodal or patch, not '%s'\n", v.c_str());
+      const auto named = parse_volume_averaging(argv[++i]);
+      if (!named) {
+        std::fprintf(stderr, "bench_fe: --volumes takes nodal or patch, not '%s'\n", argv[i]);
         return 2;
       }
-      averaging = v == "nodal" ? VolumeAveraging::nodal : VolumeAveraging::patch;
+      averaging = *named;
       continue;
     }
     if (std::string(argv[i]) == "--pt-decay" && i + 1 < argc) {
@@ -124,7 +124,7 @@ int main(int argc, char** argv) {
   if (targets.empty()) targets = {5000, 50000, 200000};
   std::printf("spindle, %s, %s volumes%s\n",
               isometric ? "isometric (both ends held)" : "isotonic (insertion free)",
-              averaging == VolumeAveraging::patch ? "patch" : "nodal", reuse ? ", factorizations reused" : "");
+              to_string(averaging), reuse ? ", factorizations reused" : "");
   std::printf("%9s %7s %8s %10s %6s %6s %8s %9s %9s %9s %6s %8s %8s\n", "tets", "nodes", "eqs",
               "nnz(K)", "incr", "newton", "it/incr", "asm s/it", "fac s/it", "sol s/it", "asm%",
               "total s", "VmHWM MB");

@@ -84,7 +84,7 @@ void run_fe(const FeRunArgs& a) {
   const fe::SolveSummary summary = fe::solve(file.problem, file.options);
   nlohmann::json j = summary.to_json();
   j["problem"] = a.problem;
-  j["volume_averaging"] = file.problem.volume_averaging == fe::VolumeAveraging::patch ? "patch" : "nodal";
+  j["volume_averaging"] = fe::to_string(file.problem.volume_averaging);
   if (series) j["pvd"] = series->pvd_path().string();
   doe::write_file_atomic(a.out, j.dump(2) + "\n");
   if (!a.quiet) std::cout << summary.report();

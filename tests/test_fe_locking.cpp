@@ -163,7 +163,7 @@ double richardson_limit(const double h[3], const double t[3], double* order) {
 // CalculiX C3D10's limit from 4x4, 8x8 and 16x16 meshes; and the formulation does not lock: plain
 // linear tets (CalculiX C3D4) on the coarsest mesh deflect far less.
 void cook_convergence(fe::VolumeAveraging averaging) {
-  const char* name = averaging == fe::VolumeAveraging::nodal ? "nodal" : "patch";
+  const char* name = fe::to_string(averaging);
   double tips[3], h[3];
   for (int i = 0; i < 3; ++i) {
     const OurResult r = solve_cook(kSizes[i], 1, true, averaging);

@@ -23,6 +23,8 @@ RegionSetup solid_region(const std::string& name = "solid") {
   return r;
 }
 
+constexpr VolumeAveraging kBothAveragings[] = {VolumeAveraging::nodal, VolumeAveraging::patch};
+
 // Moves interior nodes of a box mesh randomly so no element is a regular one.
 void distort_interior(Mesh& mesh, double amount, unsigned seed) {
   std::mt19937_64 rng(seed);
@@ -113,8 +115,8 @@ LoadValues active_loads(const Problem& p, HingeMode mode) {
 
 TEST(FeAssembly, TangentMatchesFiniteDifferencesWithHingeAndAveragedVolumes) {
   long stored[2] = {0, 0};
-  for (VolumeAveraging averaging : {VolumeAveraging::nodal, VolumeAveraging::patch}) {
-    SCOPED_TRACE(averaging == VolumeAveraging::nodal ? "nodal volumes" : "patch volumes");
+  for (VolumeAveraging averaging : kBothAveragings) {
+    SCOPED_TRACE(to_string(averaging));
     Problem p = hinged_bar_problem();
     p.volume_averaging = averaging;
     const Assembler as(p);
@@ -169,8 +171,8 @@ TEST(FeAssembly, TangentMatchesFiniteDifferencesInAngleMode) {
 }
 
 TEST(FeAssembly, RigidRotationGivesZeroResidual) {
-  for (VolumeAveraging averaging : {VolumeAveraging::nodal, VolumeAveraging::patch}) {
-    SCOPED_TRACE(averaging == VolumeAveraging::nodal ? "nodal volumes" : "patch volumes");
+  for (VolumeAveraging averaging : kBothAveragings) {
+    SCOPED_TRACE(to_string(averaging));
     Problem p;
     p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(10, 6, 5), 3, 2, 2);
     distort_interior(p.mesh, 0.4, 11);
@@ -198,8 +200,8 @@ TEST(FeAssembly, RigidRotationGivesZeroResidual) {
 // Linear displacement on the boundary of a distorted box -> the solver finds the homogeneous
 // deformation inside: F equals the prescribed gradient in every element.
 TEST(FeSolver, PatchTestHomogeneousDeformation) {
-  for (VolumeAveraging averaging : {VolumeAveraging::nodal, VolumeAveraging::patch}) {
-    SCOPED_TRACE(averaging == VolumeAveraging::nodal ? "nodal volumes" : "patch volumes");
+  for (VolumeAveraging averaging : kBothAveragings) {
+    SCOPED_TRACE(to_string(averaging));
     Problem p;
     p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(8, 6, 5), 4, 3, 3);
     distort_interior(p.mesh, 0.35, 21);
@@ -419,10 +421,10 @@ void expect_quadratic(const std::vector<double>& r_k) {
 
 // A residual ratio measures the rate only where the residual tracks the error, that is on a
 // well-conditioned problem. The slender bar (20 × 5 × 5 mm; tangent eigenvalues at the solution
-// from 1.1e-4 to 59 N/mm) shows it for nodal volumes; with patch volumes one step of that bar's
-// pre-asymptotic phase stays above the bound (1.35e-6 → 4.8e-7 N, then 3e-14), so patch volumes
-// are shown on a stubbier bar (8 × 6 × 6 mm; 1e-3 to 40 N/mm), where nodal volumes in turn have
-// one such step (5.2e-7 → 3.8e-9 N).
+// from 1.1e-4 to 59 N/mm, a dense check outside this test) shows it for nodal volumes; with patch
+// volumes one step of that bar's pre-asymptotic phase stays above the bound (1.35e-6 → 4.8e-7 N,
+// then 3e-14), so patch volumes are shown on a stubbier bar (8 × 6 × 6 mm; 1e-3 to 40 N/mm),
+// where nodal volumes in turn have one such step (5.2e-7 → 3.8e-9 N).
 TEST(FeSolver, NewtonConvergesQuadratically) {
   expect_quadratic(newton_residuals(Eigen::Vector3d(20, 5, 5), 6, 2, VolumeAveraging::nodal));
   expect_quadratic(newton_residuals(Eigen::Vector3d(8, 6, 6), 4, 3, VolumeAveraging::patch));

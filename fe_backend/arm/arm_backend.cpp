@@ -74,9 +74,10 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       if (!(o.protocol.solver.pseudo_transient_decay > 0 && o.protocol.solver.pseudo_transient_decay <= 1))
         throw std::invalid_argument("arm backend: pt_decay must be in (0, 1] (1: off)");
     } else if (key == "volumes") {
-      if (value == "nodal") o.protocol.volume_averaging = fe::VolumeAveraging::nodal;
-      else if (value == "patch") o.protocol.volume_averaging = fe::VolumeAveraging::patch;
-      else throw std::invalid_argument("arm backend: volumes must be nodal or patch, not '" + value + "'");
+      const auto averaging = fe::parse_volume_averaging(value);
+      if (!averaging)
+        throw std::invalid_argument("arm backend: volumes must be nodal or patch, not '" + value + "'");
+      o.protocol.volume_averaging = *averaging;
     } else if (key == "crawl") {
       const double window = number(key, value);
       if (!(window >= 0 && window == std::floor(window)))

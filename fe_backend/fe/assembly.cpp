@@ -188,7 +188,7 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
   // Node adjacency: b and c couple when some volume group has both among the nodes of its tets
   // (every tet lies in a group, so this includes the element stencil). With nodal averaging that
   // is the 2-ring.
-  std::vector<int> group_node_ptr(group_tet_ptr_.size(), 0), group_nodes;
+  group_node_ptr_.assign(group_tet_ptr_.size(), 0);
   {
     std::vector<int> mark(nn, -1);
     for (std::size_t g = 0; g + 1 < group_tet_ptr_.size(); ++g) {
@@ -196,20 +196,20 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
         for (int b : mesh.tets[group_tets_[q]])
           if (mark[b] != static_cast<int>(g)) {
             mark[b] = static_cast<int>(g);
-            group_nodes.push_back(b);
+            group_nodes_.push_back(b);
           }
-      group_node_ptr[g + 1] = static_cast<int>(group_nodes.size());
+      group_node_ptr_[g + 1] = static_cast<int>(group_nodes_.size());
     }
   }
   std::vector<int> node_group_ptr(nn + 1, 0), node_groups;
-  for (int b : group_nodes) ++node_group_ptr[b + 1];
+  for (int b : group_nodes_) ++node_group_ptr[b + 1];
   for (int a = 0; a < nn; ++a) node_group_ptr[a + 1] += node_group_ptr[a];
-  node_groups.resize(group_nodes.size());
+  node_groups.resize(group_nodes_.size());
   {
     std::vector<int> fill(node_group_ptr.begin(), node_group_ptr.end() - 1);
-    for (std::size_t g = 0; g + 1 < group_node_ptr.size(); ++g)
-      for (int q = group_node_ptr[g]; q < group_node_ptr[g + 1]; ++q)
-        node_groups[fill[group_nodes[q]]++] = static_cast<int>(g);
+    for (std::size_t g = 0; g + 1 < group_node_ptr_.size(); ++g)
+      for (int q = group_node_ptr_[g]; q < group_node_ptr_[g + 1]; ++q)
+        node_groups[fill[group_nodes_[q]]++] = static_cast<int>(g);
   }
   // Columns of the equation pattern (upper triangle: row <= column).
   pattern_.n = num_equations_;
@@ -221,10 +221,10 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
     stencil.clear();
     for (int p = node_group_ptr[b]; p < node_group_ptr[b + 1]; ++p) {
       const int g = node_groups[p];
-      for (int q = group_node_ptr[g]; q < group_node_ptr[g + 1]; ++q)
-        if (mark[group_nodes[q]] != b) {
-          mark[group_nodes[q]] = b;
-          stencil.push_back(group_nodes[q]);
+      for (int q = group_node_ptr_[g]; q < group_node_ptr_[g + 1]; ++q)
+        if (mark[group_nodes_[q]] != b) {
+          mark[group_nodes_[q]] = b;
+          stencil.push_back(group_nodes_[q]);
         }
     }
     std::sort(stencil.begin(), stencil.end());
@@ -476,30 +476,23 @@ bool Assembler::element_loop(const Eigen::Matrix3Xd& x, const LoadValues& loads,
   }
   if (!K) return true;
 
-  // Pass 3: Σ_g (U''(J_g)/V_g) d_g d_gᵀ with d_g = ∂v_g/∂x = Σ_{e∈g} w_ge ∇v_e.
-  std::vector<int> local(nn, -1), group_nodes;
+  // Pass 3: Σ_g (U''(J_g)/V_g) d_g d_gᵀ with d_g = ∂v_g/∂x = Σ_{e∈g} w_ge ∇v_e, over the group's
+  // nodes as listed when the pattern was built.
+  std::vector<int> local(nn, -1);
   std::vector<Eigen::Vector3d> d;
   for (int g = 0; g < ng; ++g) {
     if (group_volume_[g] <= 0.0) continue;
-    group_nodes.clear();
-    d.clear();
+    const int* nodes = group_nodes_.data() + group_node_ptr_[g];
+    const int count = group_node_ptr_[g + 1] - group_node_ptr_[g];
+    for (int i = 0; i < count; ++i) local[nodes[i]] = i;
+    d.assign(count, Eigen::Vector3d::Zero());
     for (int q = group_tet_ptr_[g]; q < group_tet_ptr_[g + 1]; ++q) {
       const int e = group_tets_[q];
-      for (int i = 0; i < 4; ++i) {
-        const int b = mesh.tets[e][i];
-        if (local[b] < 0) {
-          local[b] = static_cast<int>(group_nodes.size());
-          group_nodes.push_back(b);
-          d.push_back(Eigen::Vector3d::Zero());
-        }
-        d[local[b]] += group_tet_weight_[q] * grad[e][i];
-      }
+      for (int i = 0; i < 4; ++i) d[local[mesh.tets[e][i]]] += group_tet_weight_[q] * grad[e][i];
     }
     const double w = dp[g] / group_volume_[g];
-    for (std::size_t i = 0; i < group_nodes.size(); ++i)
-      for (std::size_t j = 0; j < group_nodes.size(); ++j)
-        add_block(group_nodes[i], group_nodes[j], w * d[i] * d[j].transpose(), x, *K);
-    for (int b : group_nodes) local[b] = -1;
+    for (int i = 0; i < count; ++i)
+      for (int j = 0; j < count; ++j) add_block(nodes[i], nodes[j], w * d[i] * d[j].transpose(), x, *K);
   }
   return true;
 }

@@ -103,6 +103,7 @@ class Assembler {
   std::vector<double> group_tet_weight_;
   std::vector<int> tet_group_ptr_, tet_groups_;      // groups of each tet
   std::vector<double> tet_group_weight_;
+  std::vector<int> group_node_ptr_, group_nodes_;    // nodes of each group's tets, first seen first
   std::vector<double> group_volume_;   // V_g
   std::vector<double> group_k_;        // volume-weighted bulk modulus per group
   Eigen::Vector3d axis_n_ = Eigen::Vector3d::UnitZ(), axis_c_ = Eigen::Vector3d::Zero();

@@ -463,11 +463,12 @@ std::vector<int> volume_patches(const Mesh& mesh, int tets_per_patch) {
         neighbour[faces[i + 1].tet][faces[i + 1].local] = faces[i].tet;
       }
   }
-  std::vector<int> patch(ne, -1), size;
+  std::vector<int> patch(ne, -1);
   std::vector<int> members, nodes;
+  int grown = 0;
   for (int seed = 0; seed < ne; ++seed) {
     if (patch[seed] >= 0) continue;
-    const int id = static_cast<int>(size.size());
+    const int id = grown++;
     members.assign(1, seed);
     nodes.assign(mesh.tets[seed].begin(), mesh.tets[seed].end());
     patch[seed] = id;
@@ -489,11 +490,10 @@ std::vector<int> volume_patches(const Mesh& mesh, int tets_per_patch) {
       for (int a : mesh.tets[best])
         if (std::find(nodes.begin(), nodes.end(), a) == nodes.end()) nodes.push_back(a);
     }
-    size.push_back(static_cast<int>(members.size()));
   }
   // Small patches (a region's leftovers) would each constrain their volume almost like a single
   // locking tet: merge them into a neighbour.
-  std::vector<std::vector<int>> tets_of(size.size());
+  std::vector<std::vector<int>> tets_of(grown);
   for (int e = 0; e < ne; ++e) tets_of[patch[e]].push_back(e);
   for (std::size_t p = 0; p < tets_of.size(); ++p) {
     if (tets_of[p].empty() || 2 * static_cast<int>(tets_of[p].size()) >= tets_per_patch) continue;
@@ -512,7 +512,7 @@ std::vector<int> volume_patches(const Mesh& mesh, int tets_per_patch) {
     tets_of[p].clear();
   }
   // Number the patches by their lowest tet.
-  std::vector<int> number(size.size(), -1);
+  std::vector<int> number(grown, -1);
   int count = 0;
   for (int e = 0; e < ne; ++e) {
     if (number[patch[e]] < 0) number[patch[e]] = count++;

@@ -6,6 +6,16 @@
 
 namespace prestretch::fe {
 
+const char* to_string(VolumeAveraging averaging) {
+  return averaging == VolumeAveraging::nodal ? "nodal" : "patch";
+}
+
+std::optional<VolumeAveraging> parse_volume_averaging(std::string_view name) {
+  if (name == "nodal") return VolumeAveraging::nodal;
+  if (name == "patch") return VolumeAveraging::patch;
+  return std::nullopt;
+}
+
 void validate(const Problem& problem) {
   const Mesh& mesh = problem.mesh;
   check_mesh(mesh);

@@ -9,6 +9,7 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "fe_backend/fe/material.hpp"
@@ -139,6 +140,11 @@ enum class VolumeAveraging {
            // dilatation of the patch, as in F-bar patches (de Souza Neto et al. 2005); the
            // stencil of the patch nodes, with less fill in the factor (docs/fe.md §8)
 };
+
+// "nodal" or "patch", the names of problem files, backend specs and benchmarks.
+const char* to_string(VolumeAveraging averaging);
+// The averaging of that name; nullopt for any other string.
+std::optional<VolumeAveraging> parse_volume_averaging(std::string_view name);
 
 struct Problem {
   Mesh mesh;

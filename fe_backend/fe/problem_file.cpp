@@ -182,8 +182,7 @@ VolumeAveraging read_volume_averaging(const Reader& r, const toml::table& root) 
   const toml::table& m = *root.get("mesh")->as_table();   // read_mesh checked it
   if (!m.get("volume_averaging")) return Problem{}.volume_averaging;
   const std::string v = r.string(m, "volume_averaging", "[mesh]");
-  if (v == "nodal") return VolumeAveraging::nodal;
-  if (v == "patch") return VolumeAveraging::patch;
+  if (const auto averaging = parse_volume_averaging(v)) return *averaging;
   r.fail(m.get("volume_averaging"),
          "[mesh].volume_averaging must be \"nodal\" or \"patch\", not \"" + v + "\"");
 }
