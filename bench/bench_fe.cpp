@@ -13,6 +13,10 @@
 //                             (SolverOptions::crawl_window; 0: off)
 //   bench_fe --volumes nodal|patch ...  the volume averaging (Problem::volume_averaging; default
 //                             patch)
+//   bench_fe --forcing F ...  the inexact Newton forcing term's largest value
+//                             (SolverOptions::forcing_max; 0: exact linear solves)
+//   bench_fe --shifted-after N ...  after an indefinite tangent, factor N more shifted without a
+//                             plain attempt (SolverOptions::shifted_after_indefinite)
 //   BENCH_FE_VERBOSE=1 bench_fe ...   also one line per increment on stderr
 // Isometric (both ends held): the wide belly pulls its narrow ends onto the descending limb of the
 // active force–length curve (λ_s up to 1.55 at 25k tets), where the fibre law loses stability
@@ -88,6 +92,8 @@ int main(int argc, char** argv) {
   VolumeAveraging averaging = Problem{}.volume_averaging;
   double pt_decay = SolverOptions{}.pseudo_transient_decay;
   int crawl_window = SolverOptions{}.crawl_window;
+  double forcing_max = SolverOptions{}.forcing_max;
+  int shifted_after = SolverOptions{}.shifted_after_indefinite;
   for (int i = 1; i < argc; ++i) {
     if (std::string(argv[i]) == "--isotonic") {
       isometric = false;
@@ -114,9 +120,18 @@ int main(int argc, char** argv) {
       crawl_window = std::atoi(argv[++i]);
       continue;
     }
+    if (std::string(argv[i]) == "--forcing" && i + 1 < argc) {
+      forcing_max = std::atof(argv[++i]);
+      continue;
+    }
+    if (std::string(argv[i]) == "--shifted-after" && i + 1 < argc) {
+      shifted_after = std::atoi(argv[++i]);
+      continue;
+    }
     const double n = std::atof(argv[i]);
     if (!(n >= 100)) {
-      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic, --reuse, --volumes V, --pt-decay D or --crawl N\n", argv[i]);
+      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic, --reuse, "
+                   "--volumes V, --pt-decay D, --crawl N, --forcing F or --shifted-after N\n", argv[i]);
       return 2;
     }
     targets.push_back(n);
@@ -142,6 +157,8 @@ int main(int argc, char** argv) {
     options.reuse_factorization = reuse;
     options.pseudo_transient_decay = pt_decay;
     options.crawl_window = crawl_window;
+    options.forcing_max = forcing_max;
+    options.shifted_after_indefinite = shifted_after;
     options.verbose = std::getenv("BENCH_FE_VERBOSE") != nullptr;   // one line per increment
     const auto t0 = std::chrono::steady_clock::now();
     const double cpu0 = cpu_seconds();

@@ -103,7 +103,9 @@ TEST(FeLinearSolver, IndefiniteSolvedByShiftedCholeskyAndMinres) {
   ASSERT_NEAR(eig.eigenvalues()[1], 0.2091, 1e-4);
   const Eigen::VectorXd b = random_vector(A.n, 2);
   Eigen::VectorXd x(A.n);
-  CholmodSolver solver;
+  CholmodOptions options;
+  options.shifted_after_indefinite = 2;
+  CholmodSolver solver(options);
   ASSERT_TRUE(solver.factorize(A));
   EXPECT_TRUE(solver.last_was_fallback());
   EXPECT_GT(solver.last_shift(), 0.0);
@@ -111,8 +113,9 @@ TEST(FeLinearSolver, IndefiniteSolvedByShiftedCholeskyAndMinres) {
   EXPECT_GT(solver.minres_iterations(), 0);
   EXPECT_LE(solver.minres_iterations(), 30);
   EXPECT_LT(relative_error(A, x, b), 1e-8);
-  // After an indefinite tangent the next two of the pattern go straight to the shifted factor
-  // (and MINRES still solves them exactly); the third gets the plain factorization again.
+  // With shifted_after_indefinite = 2 the next two tangents of the pattern go straight to the
+  // shifted factor (and MINRES still solves them exactly); the third gets the plain
+  // factorization again.
   const UpperMatrix B = grid_laplacian(8, 0.5);
   for (int k = 0; k < 2; ++k) {
     ASSERT_TRUE(solver.factorize(B));

@@ -9,6 +9,7 @@
 #include <random>
 
 #include "fe_backend/fe/assembly.hpp"
+#include "fe_backend/fe/mesh.hpp"
 #include "fe_backend/fe/solver.hpp"
 
 using namespace prestretch::fe;
@@ -568,6 +569,59 @@ TEST(FeSolver, ReusedFactorizationsReachTheSameEquilibrium) {
   EXPECT_LE(r.newton_iterations, f.newton_iterations);
   const double u_max = fresh_state.displacement.cwiseAbs().maxCoeff();
   EXPECT_LT((reused_state.displacement - fresh_state.displacement).cwiseAbs().maxCoeff(), 1e-8 * u_max);
+}
+
+// A coarse spindle held at both tendon ends, belly pre-stretched by 0.1 and then fully activated
+// in 10 increments: the activation makes most tangents indefinite (soft matrix under active
+// stress), so its Newton steps are MINRES solves with a shifted factor.
+Problem isometric_spindle(double refinement) {
+  Problem p;
+  SpindleOptions mesh_options;
+  mesh_options.refinement = refinement;
+  p.mesh = spindle_mesh(mesh_options);
+  for (const std::string& name : p.mesh.region_names) {
+    RegionSetup r = solid_region(name);
+    r.fibre = Eigen::Vector3d::UnitZ();
+    if (name.rfind("tendon", 0) == 0) r.material = MaterialParameters::tendon();
+    if (name.rfind("transition", 0) == 0) r.material = MaterialParameters::transition();
+    p.regions.push_back(r);
+  }
+  DirichletCondition origin, insertion;
+  origin.node_set = "origin";
+  insertion.node_set = "insertion";
+  p.dirichlet = {origin, insertion};
+  LoadStep activate;
+  activate.fibre["belly"] = FibreLoad{0.1, 1.0};
+  activate.increments = 10;
+  p.steps = {activate};
+  return p;
+}
+
+TEST(FeSolver, InexactNewtonStepsReachTheSameEquilibrium) {
+  // Linear solves to 1e-10 against the forcing term (SolverOptions::forcing_max): the same
+  // equilibrium to the convergence tolerance's order, with fewer MINRES iterations and at most a
+  // few more Newton iterations.
+  const Problem p = isometric_spindle(0.5);
+  SolverOptions exact_options;
+  exact_options.growth_factor = 1.0;
+  exact_options.residual_tolerance = 1e-10;
+  exact_options.forcing_max = 0.0;
+  SolverOptions inexact_options = exact_options;
+  inexact_options.forcing_max = 1e-2;
+  State exact_state, inexact_state;
+  const SolveSummary exact = solve(p, exact_options, &exact_state);
+  const SolveSummary inexact = solve(p, inexact_options, &inexact_state);
+  ASSERT_TRUE(exact.converged) << exact.report();
+  ASSERT_TRUE(inexact.converged) << inexact.report();
+  const StepSummary &e = exact.steps[0], &i = inexact.steps[0];
+  ASSERT_GT(e.minres_iterations, 0);   // the premise: indefinite tangents solved by MINRES
+  EXPECT_LT(i.minres_iterations, e.minres_iterations);
+  EXPECT_LE(i.newton_iterations, e.newton_iterations + 3);
+  const double u_max = exact_state.displacement.cwiseAbs().maxCoeff();
+  EXPECT_LT((inexact_state.displacement - exact_state.displacement).cwiseAbs().maxCoeff(),
+            1e-6 * u_max);
+  std::printf("MINRES %ld -> %ld, Newton %d -> %d, u_max %.4f mm\n", e.minres_iterations,
+              i.minres_iterations, e.newton_iterations, i.newton_iterations, u_max);
 }
 
 // A 10 × 2 × 2 mm bar of 4 × 1 × 1 cells, held at x = 0, for the failure reports.

@@ -44,6 +44,8 @@ reuse_factorization = true
 max_hinge_step_deg = 2.5
 pseudo_transient_decay = 0.8
 crawl_window = 12
+forcing_max = 0.001
+shifted_after_indefinite = 1
 )";
 
 std::string error_of(const std::string& text) {
@@ -81,6 +83,8 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   EXPECT_NEAR(f.options.max_hinge_step, 2.5 * M_PI / 180.0, 1e-15);
   EXPECT_DOUBLE_EQ(f.options.pseudo_transient_decay, 0.8);
   EXPECT_EQ(f.options.crawl_window, 12);
+  EXPECT_DOUBLE_EQ(f.options.forcing_max, 0.001);
+  EXPECT_EQ(f.options.shifted_after_indefinite, 1);
   const SolveSummary s = solve(f.problem, f.options);
   ASSERT_TRUE(s.converged) << s.report();
   // Total reaction balances the applied traction: 0.01 MPa on 2 x 2 mm².
@@ -128,6 +132,12 @@ TEST(FeProblemFile, OtherBadInput) {
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "crawl_window = 12", "crawl_window = -1"))
                 .find("crawl_window must be >= 0"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "forcing_max = 0.001", "forcing_max = 1.0"))
+                .find("p.toml:35: [solver].forcing_max must be in [0, 1)"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "shifted_after_indefinite = 1", "shifted_after_indefinite = -2"))
+                .find("[solver].shifted_after_indefinite must be >= 0"),
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "volume_averaging = \"nodal\"", "volume_averaging = \"hex\""))
                 .find("p.toml:7: [mesh].volume_averaging must be \"nodal\" or \"patch\", not \"hex\""),

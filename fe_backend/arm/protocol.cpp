@@ -63,6 +63,10 @@ fe::SolverOptions arm_solver_options() {
   o.absolute_residual_tolerance = 2e-2;
   o.max_newton_iterations = 15;
   o.min_increment = 1.0 / 64.0;
+  // The arm's Newton paths take fewer iterations when the two tangents after an indefinite one
+  // are factored shifted straight away: 922 against 1,206 at the paper's optimum on the coarse
+  // mesh (docs/arm.md), where the FE core's spindle is faster trying each tangent plain.
+  o.shifted_after_indefinite = 2;
   return o;
 }
 

@@ -86,11 +86,10 @@ struct CholmodSolver::Impl {
   double seconds_per_iteration = 0.0;    // of MINRES, last measured
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
   int n = 0;
-  double shift_hint = 0.0;           // σ to try first at the next indefinite tangent
-  // After a tangent that was not positive definite the next ones, a Newton iteration later, most
-  // likely are not either: their plain Cholesky attempt (nearly a whole factorization before it
-  // meets the failing pivot) is skipped this many more times, then tried again.
-  int skip_plain = 0;
+  double shift_hint = 0.0;           // the σ of the last shifted factor
+  double llt_seconds = 0.0;          // the last LLᵀ that succeeded took
+  double minres_seconds = 0.0;       // the last MINRES with a shifted factor took
+  int skip_plain = 0;   // plain attempts still to skip (CholmodOptions::shifted_after_indefinite)
 
   Impl() {
     cholmod_start(&common);
@@ -141,7 +140,10 @@ struct CholmodSolver::Impl {
   bool factor_llt(double* x) {
     A->x = x;
     const SerialOpenMP serial;
+    const auto t0 = std::chrono::steady_clock::now();
     const int ok = cholmod_factorize(A, L, &common);
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (ok && common.status == CHOLMOD_OK && L->minor == L->n) llt_seconds = seconds;
     return ok && common.status == CHOLMOD_OK && L->minor == L->n;
   }
 
@@ -318,12 +320,16 @@ bool CholmodSolver::factorize_now(const UpperMatrix& M) {
   // Not positive definite: factor K + σ diag|K| for the smallest σ of a geometric sequence that
   // makes it so, and keep K for MINRES.
   s.K.values = M.values;
-  if (factor_smallest_shift(M, s.shift_hint)) {
+  // The sequence starts at the last σ that worked, or a decade below it where MINRES with that σ
+  // took more than half a factorization: a smaller σ preconditions better, which may pay for a
+  // failed attempt (nearly a whole factorization: the failing pivot is in the last supernodes).
+  const double sigma0 = s.minres_seconds > 0.5 * s.llt_seconds
+                            ? std::max(s.shift_hint / 10.0, 1e-10)
+                            : s.shift_hint;
+  if (factor_smallest_shift(M, sigma0)) {
     s.active = Impl::Active::shifted;
-    if (!skipped) s.skip_plain = 2;
-    // The next indefinite tangent starts at this σ while the plain attempts are skipped, and a
-    // decade lower after a plain attempt has failed again.
-    s.shift_hint = s.skip_plain > 0 ? last_shift_ : std::max(last_shift_ / 10.0, 1e-10);
+    if (!skipped) s.skip_plain = options_.shifted_after_indefinite;
+    s.shift_hint = last_shift_;
     s.A->x = values;
     return true;
   }
@@ -411,7 +417,7 @@ int CholmodSolver::timed_minres(const double* b, double* x, double tolerance, in
   return iterations;
 }
 
-bool CholmodSolver::solve(const double* b, double* x) {
+bool CholmodSolver::solve(const double* b, double* x, double relative_tolerance) {
   Impl& s = *impl_;
   switch (s.active) {
     case Impl::Active::none: return false;
@@ -428,20 +434,23 @@ bool CholmodSolver::solve(const double* b, double* x) {
           s.seconds_per_iteration > 0.0 ? s.factor_seconds / s.seconds_per_iteration : 10.0;
       const int budget = std::min(options_.reuse_max_iterations,
                                   s.own_iterations + static_cast<int>(factor_iterations));
+      const double tolerance = std::max(options_.reuse_tolerance, relative_tolerance);
       double residual = 1.0;
-      const int iterations = timed_minres(b, x, options_.reuse_tolerance, budget, &residual);
-      if (residual <= options_.reuse_tolerance) {
+      const int iterations = timed_minres(b, x, tolerance, budget, &residual);
+      if (residual <= tolerance) {
         if (iterations > s.own_iterations + 0.5 * factor_iterations) s.reusable = false;
         return true;
       }
       // The old factor no longer fits: factor this tangent (K is held in s.K) and solve again.
       s.reusable = false;
-      return factorize(s.K) && solve(b, x);
+      return factorize(s.K) && solve(b, x, relative_tolerance);
     }
     case Impl::Active::shifted: {
       double residual = 1.0;
-      s.own_iterations =
-          timed_minres(b, x, options_.minres_tolerance, options_.minres_max_iterations, &residual);
+      const auto t0 = std::chrono::steady_clock::now();
+      s.own_iterations = timed_minres(b, x, std::max(options_.minres_tolerance, relative_tolerance),
+                                      options_.minres_max_iterations, &residual);
+      s.minres_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       // Far from equilibrium a strongly indefinite tangent needs a large shift and MINRES would
       // take hundreds of iterations; an approximate step whose linear residual is a fraction of
       // ‖b‖ is an inexact Newton step (Dembo, Eisenstat & Steihaug 1982) and is taken as it is.
@@ -469,13 +478,14 @@ bool CholmodSolver::solve(const double* b, double* x) {
 }
 
 bool solve_with_bounded_entry(CholmodSolver& solver, long n, const double* b, double* x, int row,
-                              double bound, bool* limited) {
+                              double bound, bool* limited, double relative_tolerance) {
   if (limited) *limited = false;
-  if (!solver.solve(b, x)) return false;
+  if (!solver.solve(b, x, relative_tolerance)) return false;
   if (row < 0 || row >= n || !(bound > 0.0) || std::abs(x[row]) <= bound) return true;
   Eigen::VectorXd e = Eigen::VectorXd::Zero(n), y(n);
   e[row] = 1.0;
-  if (!solver.solve(e.data(), y.data()) || !y.allFinite() || y[row] == 0.0) return false;
+  if (!solver.solve(e.data(), y.data(), relative_tolerance) || !y.allFinite() || y[row] == 0.0)
+    return false;
   const double target = std::copysign(bound, x[row]);
   const double s = (target - x[row]) / y[row];
   Eigen::Map<Eigen::VectorXd>(x, n) += s * y;

@@ -39,6 +39,11 @@ struct CholmodOptions {
   // damped step along a descent direction of the potential energy (the matrix is positive
   // definite) that the pseudo-transient continuation of the nonlinear solver builds on.
   int ldlt_max_equations = 10000;
+  // After a tangent that was not positive definite, this many following factorizations go
+  // straight to the shifted matrix: a plain attempt costs nearly a whole factorization before it
+  // meets the failing pivot, but where the next tangent is positive definite after all, the
+  // skip replaces its exact solve by MINRES (docs/fe.md §3 measures both).
+  int shifted_after_indefinite = 0;
   // Factor reuse (above). A reused MINRES may run as long as it is cheaper than a new factor:
   // the iterations the factor needed on its own tangent plus (last factorization time) / (time
   // per MINRES iteration), measured as the solver runs, at most reuse_max_iterations. When it
@@ -66,8 +71,11 @@ class CholmodSolver {
   // system of a pseudo-transient step (see solver.hpp). last_shift() gives the σ used; a σ above
   // σ_min counts as a fallback. Returns false when no σ up to max_shift is positive definite.
   bool factorize_shifted(const UpperMatrix& A, double min_shift);
-  // x = A⁻¹ b with the last factorization (the shifted matrix after factorize_shifted).
-  bool solve(const double* b, double* x);
+  // x = A⁻¹ b with the last factorization (the shifted matrix after factorize_shifted). Where A
+  // is solved by MINRES (a shifted or reused factor), a `relative_tolerance` above the options'
+  // tolerance asks for no more than ‖b − A x‖₂ ≤ relative_tolerance ‖b‖₂: the forcing term of an
+  // inexact Newton step (solver.cpp). 0: the options' tolerances.
+  bool solve(const double* b, double* x, double relative_tolerance = 0.0);
 
   int factorizations() const { return factorizations_; }   // numeric factorizations done
   int reused_factors() const { return reused_; }           // tangents solved with an older factor
@@ -111,6 +119,7 @@ class CholmodSolver {
 // the factor at hand where the bound acts. *limited (optional) tells whether it did. Returns false
 // when a solve fails or A⁻¹ has no entry at (row, row).
 bool solve_with_bounded_entry(CholmodSolver& solver, long n, const double* b, double* x, int row,
-                              double bound, bool* limited = nullptr);
+                              double bound, bool* limited = nullptr,
+                              double relative_tolerance = 0.0);
 
 }  // namespace prestretch::fe

@@ -350,7 +350,8 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
                      "line_search", "extrapolate", "verbose", "stagnation_iterations",
                      "crawl_window", "pseudo_transient", "pseudo_transient_shift",
                      "pseudo_transient_iterations", "pseudo_transient_sticky",
-                     "pseudo_transient_decay", "reuse_factorization", "max_hinge_step_deg"},
+                     "pseudo_transient_decay", "reuse_factorization", "max_hinge_step_deg",
+                     "forcing_max", "shifted_after_indefinite"},
                  "[solver]");
     SolverOptions& o = out.options;
     if (t.get("residual_tolerance")) o.residual_tolerance = r.positive(t, "residual_tolerance", "[solver]");
@@ -377,6 +378,13 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     o.pseudo_transient_sticky =
         r.boolean(t, "pseudo_transient_sticky", o.pseudo_transient_sticky, "[solver]");
     o.reuse_factorization = r.boolean(t, "reuse_factorization", o.reuse_factorization, "[solver]");
+    o.forcing_max = r.number_or(t, "forcing_max", o.forcing_max, "[solver]");
+    if (!(o.forcing_max >= 0.0 && o.forcing_max < 1.0))
+      r.fail(t.get("forcing_max"), "[solver].forcing_max must be in [0, 1) (0: exact linear solves)");
+    o.shifted_after_indefinite =
+        r.integer(t, "shifted_after_indefinite", o.shifted_after_indefinite, "[solver]");
+    if (o.shifted_after_indefinite < 0)
+      r.fail(t.get("shifted_after_indefinite"), "[solver].shifted_after_indefinite must be >= 0");
     if (t.get("pseudo_transient_shift"))
       o.pseudo_transient_shift = r.positive(t, "pseudo_transient_shift", "[solver]");
     o.pseudo_transient_iterations =

@@ -43,6 +43,7 @@ struct NewtonContext {
   int crawl_window = 0;                 // 0: no crawl test (SolverOptions::crawl_window)
   int iteration_budget = 0;             // iterations this solve may take
   double target = 0.0;                  // ||R||_inf that counts as converged, N
+  double forcing_max = 0.0;             // SolverOptions::forcing_max; 0: exact linear solves
   double pseudo_shift = 0.0;            // δ0 of a pseudo-transient solve; 0: Newton
   double pseudo_decay = 1.0;            // SolverOptions::pseudo_transient_decay
   int theta_equation = -1;              // the hinge angle's equation, -1 without a hinge
@@ -156,6 +157,25 @@ int ls_setup(SUNLinearSolver S, SUNMatrix) {
   }
   return SUNLS_SUCCESS;
 }
+// The relative linear residual a Newton step needs (SolverOptions::forcing_max): Eisenstat &
+// Walker's (1996) choice 2, η_k = γ (‖R_k‖/‖R_{k−1}‖)² with γ = 0.9, at most forcing_max (the
+// first iteration of an increment: forcing_max). Its safeguard against η falling too fast only
+// acts above η = 0.1 and is left out. No smaller than what leaves a linear residual of a tenth
+// of the convergence tolerance: ‖R_{k+1}‖∞ ≈ ‖R_k + K Δz‖∞ ≤ ‖R_k + K Δz‖₂ once the step is
+// small enough to be linear, so solving further would not change the converged state.
+double forcing_term(const NewtonContext& ctx, const double* b, long n) {
+  if (!(ctx.forcing_max > 0.0) || ctx.pseudo_shift > 0.0) return 0.0;
+  const std::vector<double>& r = ctx.residual_norms;
+  double eta = ctx.forcing_max;
+  if (r.size() >= 2 && r[r.size() - 2] > 0.0)
+    eta = std::min(eta, 0.9 * std::pow(r.back() / r[r.size() - 2], 2.0));
+  double b_norm = 0.0;
+  for (long i = 0; i < n; ++i) b_norm += b[i] * b[i];
+  b_norm = std::sqrt(b_norm);
+  if (b_norm > 0.0) eta = std::max(eta, std::min(ctx.forcing_max, 0.1 * ctx.target / b_norm));
+  return eta;
+}
+
 int ls_solve(SUNLinearSolver S, SUNMatrix, N_Vector x, N_Vector b, realtype) {
   auto* ctx = static_cast<NewtonContext*>(S->content);
   CholmodSolver& linear = *ctx->linear;
@@ -166,9 +186,11 @@ int ls_solve(SUNLinearSolver S, SUNMatrix, N_Vector x, N_Vector b, realtype) {
   const int damped0 = linear.damped_steps();
   const double hinge_bound = ctx->pseudo_shift > 0.0 ? 0.0 : ctx->max_hinge_step;
   bool limited = false;
-  const bool ok = solve_with_bounded_entry(linear, N_VGetLength_Serial(b), N_VGetArrayPointer_Serial(b),
-                                           N_VGetArrayPointer_Serial(x), ctx->theta_equation,
-                                           hinge_bound, &limited);
+  const long n = N_VGetLength_Serial(b);
+  const double* rhs = N_VGetArrayPointer_Serial(b);
+  const bool ok = solve_with_bounded_entry(linear, n, rhs, N_VGetArrayPointer_Serial(x),
+                                           ctx->theta_equation, hinge_bound, &limited,
+                                           forcing_term(*ctx, rhs, n));
   if (limited) ++ctx->limited_hinge_steps;
   // A reused factor that no longer fits is replaced inside the solve: count that factorization
   // as one.
@@ -311,6 +333,7 @@ class NewtonSolver {
     const double target = std::max(options_.residual_tolerance * ref,
                                    options_.absolute_residual_tolerance);
     ctx_.target = target;
+    ctx_.forcing_max = options_.forcing_max;
     if (r0 <= target || n_ == 0) {
       record.residual_norms = {r0};
       record.converged = true;
@@ -501,6 +524,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
 
   CholmodOptions linear_options;
   linear_options.reuse_factor = options.reuse_factorization;
+  linear_options.shifted_after_indefinite = options.shifted_after_indefinite;
   CholmodSolver linear(linear_options);
   NewtonSolver newton(assembler, linear, options);
   NewtonContext& ctx = newton.context();

@@ -73,6 +73,14 @@ struct SolverOptions {
   // After an increment that needed it, the step's later increments try it first. Off by default:
   // on the coarse arm it made one design point slower (112.6 s against 100.8 s, docs/fe.md §4).
   bool pseudo_transient_sticky = false;
+  // Inexact Newton steps where a tangent is solved by MINRES (a shifted or reused factor,
+  // docs/fe.md §3): the linear residual asked for falls with the Newton residual (Eisenstat &
+  // Walker 1996) from this fraction of ‖R‖ at the first iteration of an increment, instead of
+  // 1e-10 ‖R‖ every time (0: that). Factored positive definite tangents are solved exactly.
+  double forcing_max = 1e-2;
+  // After an indefinite tangent, factor this many more shifted without a plain attempt first
+  // (CholmodOptions::shifted_after_indefinite).
+  int shifted_after_indefinite = 0;
   // Solve a Newton tangent by MINRES preconditioned with the previous tangent's factor while that
   // converges in a few iterations, instead of factoring every tangent (CholmodOptions).
   bool reuse_factorization = false;
