@@ -58,6 +58,11 @@ class SerialOpenMP {
   }
 };
 
+// One MINRES iteration (a pair of triangular solves and a product with K) costs about a
+// sixteenth of a factorization on the 45k-tet spindle (12.5 ms against 0.2 s) and a tenth or more
+// on smaller meshes: this many are about half a factorization.
+constexpr int kSlowMinres = 8;
+
 double dot(const std::vector<double>& a, const std::vector<double>& b) {
   double s = 0.0;
   for (std::size_t i = 0; i < a.size(); ++i) s += a[i] * b[i];
@@ -87,8 +92,7 @@ struct CholmodSolver::Impl {
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
   int n = 0;
   double shift_hint = 0.0;           // the σ of the last shifted factor
-  double llt_seconds = 0.0;          // the last LLᵀ that succeeded took
-  double minres_seconds = 0.0;       // the last MINRES with a shifted factor took
+  int last_minres_iterations = 0;    // of the last MINRES with a shifted factor
   int skip_plain = 0;   // plain attempts still to skip (CholmodOptions::shifted_after_indefinite)
 
   Impl() {
@@ -140,10 +144,7 @@ struct CholmodSolver::Impl {
   bool factor_llt(double* x) {
     A->x = x;
     const SerialOpenMP serial;
-    const auto t0 = std::chrono::steady_clock::now();
     const int ok = cholmod_factorize(A, L, &common);
-    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (ok && common.status == CHOLMOD_OK && L->minor == L->n) llt_seconds = seconds;
     return ok && common.status == CHOLMOD_OK && L->minor == L->n;
   }
 
@@ -321,9 +322,10 @@ bool CholmodSolver::factorize_now(const UpperMatrix& M) {
   // makes it so, and keep K for MINRES.
   s.K.values = M.values;
   // The sequence starts at the last σ that worked, or a decade below it where MINRES with that σ
-  // took more than half a factorization: a smaller σ preconditions better, which may pay for a
-  // failed attempt (nearly a whole factorization: the failing pivot is in the last supernodes).
-  const double sigma0 = s.minres_seconds > 0.5 * s.llt_seconds
+  // took more than about half a factorization: a smaller σ preconditions better, which may pay
+  // for a failed attempt (nearly a whole factorization: the failing pivot is in the last
+  // supernodes). Counted in iterations, not timed, so that the Newton path is deterministic.
+  const double sigma0 = s.last_minres_iterations > kSlowMinres
                             ? std::max(s.shift_hint / 10.0, 1e-10)
                             : s.shift_hint;
   if (factor_smallest_shift(M, sigma0)) {
@@ -447,10 +449,9 @@ bool CholmodSolver::solve(const double* b, double* x, double relative_tolerance)
     }
     case Impl::Active::shifted: {
       double residual = 1.0;
-      const auto t0 = std::chrono::steady_clock::now();
       s.own_iterations = timed_minres(b, x, std::max(options_.minres_tolerance, relative_tolerance),
                                       options_.minres_max_iterations, &residual);
-      s.minres_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      s.last_minres_iterations = s.own_iterations;
       // Far from equilibrium a strongly indefinite tangent needs a large shift and MINRES would
       // take hundreds of iterations; an approximate step whose linear residual is a fraction of
       // ‖b‖ is an inexact Newton step (Dembo, Eisenstat & Steihaug 1982) and is taken as it is.
