@@ -17,6 +17,7 @@
 //                             (SolverOptions::forcing_max; 0: exact linear solves)
 //   bench_fe --shifted-after N ...  after an indefinite tangent, factor N more shifted without a
 //                             plain attempt (SolverOptions::shifted_after_indefinite)
+//   bench_fe --threads N ...  assembly threads (SolverOptions::assembly_threads; 0: one per core)
 //   BENCH_FE_VERBOSE=1 bench_fe ...   also one line per increment on stderr
 // Isometric (both ends held): the wide belly pulls its narrow ends onto the descending limb of the
 // active force–length curve (λ_s up to 1.55 at 25k tets), where the fibre law loses stability
@@ -94,6 +95,7 @@ int main(int argc, char** argv) {
   int crawl_window = SolverOptions{}.crawl_window;
   double forcing_max = SolverOptions{}.forcing_max;
   int shifted_after = SolverOptions{}.shifted_after_indefinite;
+  int assembly_threads = SolverOptions{}.assembly_threads;
   for (int i = 1; i < argc; ++i) {
     if (std::string(argv[i]) == "--isotonic") {
       isometric = false;
@@ -128,10 +130,15 @@ int main(int argc, char** argv) {
       shifted_after = std::atoi(argv[++i]);
       continue;
     }
+    if (std::string(argv[i]) == "--threads" && i + 1 < argc) {
+      assembly_threads = std::atoi(argv[++i]);
+      continue;
+    }
     const double n = std::atof(argv[i]);
     if (!(n >= 100)) {
       std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic, --reuse, "
-                   "--volumes V, --pt-decay D, --crawl N, --forcing F or --shifted-after N\n", argv[i]);
+                   "--volumes V, --pt-decay D, --crawl N, --forcing F, --shifted-after N or --threads N\n",
+                   argv[i]);
       return 2;
     }
     targets.push_back(n);
@@ -159,6 +166,7 @@ int main(int argc, char** argv) {
     options.crawl_window = crawl_window;
     options.forcing_max = forcing_max;
     options.shifted_after_indefinite = shifted_after;
+    options.assembly_threads = assembly_threads;
     options.verbose = std::getenv("BENCH_FE_VERBOSE") != nullptr;   // one line per increment
     const auto t0 = std::chrono::steady_clock::now();
     const double cpu0 = cpu_seconds();

@@ -171,6 +171,41 @@ TEST(FeAssembly, TangentMatchesFiniteDifferencesInAngleMode) {
   EXPECT_GT(Ka(t, t), 0.0);
 }
 
+TEST(FeAssembly, ThreadedAssemblyMatchesOneThread) {
+  // The hinged bar refined to 12,000 tets (enough for three threads' slices): residual and
+  // tangent of a random state assembled by 1 and by 3 threads agree to rounding.
+  for (VolumeAveraging averaging : kBothAveragings) {
+    SCOPED_TRACE(to_string(averaging));
+    Problem p = hinged_bar_problem();
+    p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(20, 4, 4), 20, 10, 10);
+    distort_interior(p.mesh, 0.05, 5);
+    p.volume_averaging = averaging;
+    ASSERT_GE(p.mesh.num_tets(), 12000);
+    Assembler serial(p), threaded(p);
+    threaded.set_threads(3);
+    std::mt19937_64 rng(9);
+    std::uniform_real_distribution<double> u(-0.02, 0.02);
+    Eigen::VectorXd z(serial.num_equations());
+    for (int i = 0; i < z.size(); ++i) z[i] = u(rng);
+    z[serial.theta_equation()] = 0.05;
+    const LoadValues loads = active_loads(p, HingeMode::moment);
+    Eigen::VectorXd R1, R3;
+    ASSERT_TRUE(serial.residual(z, loads, R1));
+    ASSERT_TRUE(threaded.residual(z, loads, R3));
+    EXPECT_LT((R1 - R3).cwiseAbs().maxCoeff(), 1e-12 * R1.cwiseAbs().maxCoeff());
+    UpperMatrix K1 = serial.pattern(), K3 = threaded.pattern();
+    ASSERT_TRUE(serial.tangent(z, loads, K1));
+    ASSERT_TRUE(threaded.tangent(z, loads, K3));
+    double largest = 0.0, difference = 0.0;
+    for (std::size_t q = 0; q < K1.values.size(); ++q) {
+      largest = std::max(largest, std::abs(K1.values[q]));
+      difference = std::max(difference, std::abs(K1.values[q] - K3.values[q]));
+    }
+    EXPECT_GT(largest, 0.0);
+    EXPECT_LT(difference, 1e-12 * largest);
+  }
+}
+
 TEST(FeAssembly, RigidRotationGivesZeroResidual) {
   for (VolumeAveraging averaging : kBothAveragings) {
     SCOPED_TRACE(to_string(averaging));

@@ -67,6 +67,8 @@ fe::SolverOptions arm_solver_options() {
   // are factored shifted straight away: 922 against 1,206 at the paper's optimum on the coarse
   // mesh (docs/arm.md), where the FE core's spindle is faster trying each tangent plain.
   o.shifted_after_indefinite = 2;
+  // One thread per design point: a study runs as many design points at once as there are cores.
+  o.assembly_threads = 1;
   return o;
 }
 

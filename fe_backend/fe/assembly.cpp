@@ -2,13 +2,19 @@
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
 #include <stdexcept>
+#include <thread>
 
 #include "fe_backend/fe/contact.hpp"
 
 namespace prestretch::fe {
 
 namespace {
+
+// Fewer tets than this per thread are assembled by fewer threads: starting a thread costs tens of
+// microseconds, a tet's stress, tangent and scatter about two.
+constexpr int kMinTetsPerThread = 2000;
 
 Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
   Eigen::Matrix3d m;
@@ -290,6 +296,11 @@ const MaterialParameters& Assembler::tet_material(int e) const {
   return problem_.regions[tet_setup_[e]].material;
 }
 
+void Assembler::set_threads(int threads) {
+  if (threads < 0) throw std::invalid_argument("assembly threads must be >= 0 (0: one per core)");
+  threads_ = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+}
+
 double Assembler::theta(const Eigen::VectorXd& z) const {
   return theta_equation_ >= 0 ? z[theta_equation_] : 0.0;
 }
@@ -349,7 +360,8 @@ void Assembler::external_forces(const LoadValues& loads, Eigen::Matrix3Xd& f_ext
 // for every ordered node pair (a, b) of a contribution; only entries with row <= column are kept,
 // so each symmetric pair is stored once.
 void Assembler::add_block(int a, int b, const Eigen::Matrix3d& block, const Eigen::Matrix3Xd& x,
-                          UpperMatrix& K) const {
+                          double* values) const {
+  const UpperMatrix& K = pattern_;
   const bool ca = carried_[a], cb = carried_[b];
   if (!ca && !cb) {
     const int i0 = equation_[3 * a];
@@ -360,15 +372,15 @@ void Assembler::add_block(int a, int b, const Eigen::Matrix3d& block, const Eige
       if (j < 0) continue;
       if (a_free && i0 + 2 <= j) {
         const int p = K.find(i0, j);
-        K.values[p] += block(0, s);
-        K.values[p + 1] += block(1, s);
-        K.values[p + 2] += block(2, s);
+        values[p] += block(0, s);
+        values[p + 1] += block(1, s);
+        values[p + 2] += block(2, s);
         continue;
       }
       for (int r = 0; r < 3; ++r) {
         const int i = equation_[3 * a + r];
         if (i < 0 || i > j) continue;
-        K.values[K.find(i, j)] += block(r, s);
+        values[K.find(i, j)] += block(r, s);
       }
     }
   } else if (!ca && cb) {
@@ -377,12 +389,12 @@ void Assembler::add_block(int a, int b, const Eigen::Matrix3d& block, const Eige
     for (int r = 0; r < 3; ++r) {
       const int i = equation_[3 * a + r];
       if (i < 0) continue;
-      K.values[K.find(i, theta_equation_)] += v[r];
+      values[K.find(i, theta_equation_)] += v[r];
     }
   } else if (ca && cb) {
     const Eigen::Vector3d ta = axis_n_.cross(x.col(a) - axis_c_);
     const Eigen::Vector3d tb = axis_n_.cross(x.col(b) - axis_c_);
-    K.values[K.find(theta_equation_, theta_equation_)] += ta.dot(block * tb);
+    values[K.find(theta_equation_, theta_equation_)] += ta.dot(block * tb);
   }
   // (carried a, free b) is the transpose of (free b, carried a), stored by that call.
 }
@@ -425,74 +437,115 @@ bool Assembler::element_loop(const Eigen::Matrix3Xd& x, const LoadValues& loads,
     dp[g] = u.dpressure_dJ;
   }
 
-  // Pass 2: deviatoric + fibre terms per element, and the volumetric force p̄_e ∇v_e with
-  // p̄_e = Σ_{g∋e} w_ge p_g (the derivative of Σ_g V_g U(v_g/V_g)).
-  Eigen::Matrix<double, 12, 12> Ke;
-  for (int e = 0; e < ne; ++e) {
-    const auto& t = mesh.tets[e];
-    const auto& dN = dN_[e];
-    Eigen::Matrix3d F = Eigen::Matrix3d::Zero();
-    for (int i = 0; i < 4; ++i) F += x.col(t[i]) * dN.row(i);
-    const Eigen::Matrix3d C = F.transpose() * F;
-    const int s = tet_setup_[e];
-    const RegionSetup& region = problem_.regions[s];
-    const int region_index = mesh.tet_region[e];
-    const FibreLoad load = region_index < static_cast<int>(loads.fibre.size())
-                               ? loads.fibre[region_index]
-                               : FibreLoad{};
-    const StressTangent st = deviatoric_stress_tangent(region.material, C, fibre_[e], load);
-    const double V = volume_[e];
-    double pbar = 0.0;
-    for (int q = tet_group_ptr_[e]; q < tet_group_ptr_[e + 1]; ++q)
-      pbar += tet_group_weight_[q] * p[tet_groups_[q]];
-    for (int i = 0; i < 4; ++i)
-      f_int.col(t[i]) += V * F * (st.S * dN.row(i).transpose()) + pbar * grad[e][i];
-    if (!K) continue;
+  // Passes 2 and 3 for the tets [e0, e1) and groups [g0, g1), into f and (with a tangent) the
+  // values of K's pattern.
+  auto accumulate = [&](int e0, int e1, int g0, int g1, Eigen::Matrix3Xd& f, double* values) {
+    // Pass 2: deviatoric + fibre terms per element, and the volumetric force p̄_e ∇v_e with
+    // p̄_e = Σ_{g∋e} w_ge p_g (the derivative of Σ_g V_g U(v_g/V_g)).
+    Eigen::Matrix<double, 12, 12> Ke;
+    for (int e = e0; e < e1; ++e) {
+      const auto& t = mesh.tets[e];
+      const auto& dN = dN_[e];
+      Eigen::Matrix3d F = Eigen::Matrix3d::Zero();
+      for (int i = 0; i < 4; ++i) F += x.col(t[i]) * dN.row(i);
+      const Eigen::Matrix3d C = F.transpose() * F;
+      const int s = tet_setup_[e];
+      const RegionSetup& region = problem_.regions[s];
+      const int region_index = mesh.tet_region[e];
+      const FibreLoad load = region_index < static_cast<int>(loads.fibre.size())
+                                 ? loads.fibre[region_index]
+                                 : FibreLoad{};
+      const StressTangent st = deviatoric_stress_tangent(region.material, C, fibre_[e], load);
+      const double V = volume_[e];
+      double pbar = 0.0;
+      for (int q = tet_group_ptr_[e]; q < tet_group_ptr_[e + 1]; ++q)
+        pbar += tet_group_weight_[q] * p[tet_groups_[q]];
+      for (int i = 0; i < 4; ++i)
+        f.col(t[i]) += V * F * (st.S * dN.row(i).transpose()) + pbar * grad[e][i];
+      if (!values) continue;
 
-    // Material + geometric stiffness: K_ij = V [(∇N_i·S∇N_j) I + B_iᵀ ℂ B_j], B the Green-strain
-    // operator in Voigt order (11, 22, 33, 12, 23, 13) with engineering shears.
-    Eigen::Matrix<double, 6, 12> B;
-    for (int i = 0; i < 4; ++i) {
-      const double d1 = dN(i, 0), d2 = dN(i, 1), d3 = dN(i, 2);
-      for (int k = 0; k < 3; ++k) {
-        B(0, 3 * i + k) = d1 * F(k, 0);
-        B(1, 3 * i + k) = d2 * F(k, 1);
-        B(2, 3 * i + k) = d3 * F(k, 2);
-        B(3, 3 * i + k) = d2 * F(k, 0) + d1 * F(k, 1);
-        B(4, 3 * i + k) = d3 * F(k, 1) + d2 * F(k, 2);
-        B(5, 3 * i + k) = d3 * F(k, 0) + d1 * F(k, 2);
+      // Material + geometric stiffness: K_ij = V [(∇N_i·S∇N_j) I + B_iᵀ ℂ B_j], B the Green-strain
+      // operator in Voigt order (11, 22, 33, 12, 23, 13) with engineering shears.
+      Eigen::Matrix<double, 6, 12> B;
+      for (int i = 0; i < 4; ++i) {
+        const double d1 = dN(i, 0), d2 = dN(i, 1), d3 = dN(i, 2);
+        for (int k = 0; k < 3; ++k) {
+          B(0, 3 * i + k) = d1 * F(k, 0);
+          B(1, 3 * i + k) = d2 * F(k, 1);
+          B(2, 3 * i + k) = d3 * F(k, 2);
+          B(3, 3 * i + k) = d2 * F(k, 0) + d1 * F(k, 1);
+          B(4, 3 * i + k) = d3 * F(k, 1) + d2 * F(k, 2);
+          B(5, 3 * i + k) = d3 * F(k, 0) + d1 * F(k, 2);
+        }
       }
+      Ke.noalias() = V * (B.transpose() * st.tangent * B);
+      const Eigen::Matrix<double, 4, 4> G = V * dN * st.S * dN.transpose();
+      for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 4; ++j) Ke.block<3, 3>(3 * i, 3 * j).diagonal().array() += G(i, j);
+      // Volumetric: p̄_e times the Hessian of v_e (the rank-one group part is added below).
+      Eigen::Vector3d xe[4];
+      for (int i = 0; i < 4; ++i) xe[i] = x.col(t[i]);
+      volume_hessian(xe, pbar, Ke);
+      for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 4; ++j) add_block(t[i], t[j], Ke.block<3, 3>(3 * i, 3 * j), x, values);
     }
-    Ke.noalias() = V * (B.transpose() * st.tangent * B);
-    const Eigen::Matrix<double, 4, 4> G = V * dN * st.S * dN.transpose();
-    for (int i = 0; i < 4; ++i)
-      for (int j = 0; j < 4; ++j) Ke.block<3, 3>(3 * i, 3 * j).diagonal().array() += G(i, j);
-    // Volumetric: p̄_e times the Hessian of v_e (the rank-one group part is added below).
-    Eigen::Vector3d xe[4];
-    for (int i = 0; i < 4; ++i) xe[i] = x.col(t[i]);
-    volume_hessian(xe, pbar, Ke);
-    for (int i = 0; i < 4; ++i)
-      for (int j = 0; j < 4; ++j) add_block(t[i], t[j], Ke.block<3, 3>(3 * i, 3 * j), x, *K);
-  }
-  if (!K) return true;
+    if (!values) return;
 
-  // Pass 3: Σ_g (U''(J_g)/V_g) d_g d_gᵀ with d_g = ∂v_g/∂x = Σ_{e∈g} w_ge ∇v_e, over the group's
-  // nodes as listed when the pattern was built.
-  std::vector<int> local(nn, -1);
-  std::vector<Eigen::Vector3d> d;
-  for (int g = 0; g < ng; ++g) {
-    if (group_volume_[g] <= 0.0) continue;
-    const int* nodes = group_nodes_.data() + group_node_ptr_[g];
-    const int count = group_node_ptr_[g + 1] - group_node_ptr_[g];
-    for (int i = 0; i < count; ++i) local[nodes[i]] = i;
-    d.assign(count, Eigen::Vector3d::Zero());
-    for (int q = group_tet_ptr_[g]; q < group_tet_ptr_[g + 1]; ++q) {
-      const int e = group_tets_[q];
-      for (int i = 0; i < 4; ++i) d[local[mesh.tets[e][i]]] += group_tet_weight_[q] * grad[e][i];
+    // Pass 3: Σ_g (U''(J_g)/V_g) d_g d_gᵀ with d_g = ∂v_g/∂x = Σ_{e∈g} w_ge ∇v_e, over the
+    // group's nodes as listed when the pattern was built.
+    std::vector<int> local(nn, -1);
+    std::vector<Eigen::Vector3d> d;
+    for (int g = g0; g < g1; ++g) {
+      if (group_volume_[g] <= 0.0) continue;
+      const int* nodes = group_nodes_.data() + group_node_ptr_[g];
+      const int count = group_node_ptr_[g + 1] - group_node_ptr_[g];
+      for (int i = 0; i < count; ++i) local[nodes[i]] = i;
+      d.assign(count, Eigen::Vector3d::Zero());
+      for (int q = group_tet_ptr_[g]; q < group_tet_ptr_[g + 1]; ++q) {
+        const int e = group_tets_[q];
+        for (int i = 0; i < 4; ++i) d[local[mesh.tets[e][i]]] += group_tet_weight_[q] * grad[e][i];
+      }
+      const double w = dp[g] / group_volume_[g];
+      for (int i = 0; i < count; ++i)
+        for (int j = 0; j < count; ++j)
+          add_block(nodes[i], nodes[j], w * d[i] * d[j].transpose(), x, values);
     }
-    const double w = dp[g] / group_volume_[g];
-    for (int i = 0; i < count; ++i)
-      for (int j = 0; j < count; ++j) add_block(nodes[i], nodes[j], w * d[i] * d[j].transpose(), x, *K);
+  };
+
+  // Thread t takes the t-th slice of the tets and of the groups into its own copy of f_int and
+  // of K's values; the copies are added in thread order, so a thread count gives one result.
+  const int threads = std::max(1, std::min(threads_, ne / kMinTetsPerThread));
+  double* values = K ? K->values.data() : nullptr;
+  if (threads == 1) {
+    accumulate(0, ne, 0, ng, f_int, values);
+    return true;
+  }
+  std::vector<Eigen::Matrix3Xd> f(threads - 1, Eigen::Matrix3Xd::Zero(3, nn));
+  std::vector<std::vector<double>> v(threads - 1);
+  std::vector<std::exception_ptr> failure(threads);
+  auto run = [&](int t) {
+    try {
+      if (K && t > 0) v[t - 1].assign(K->values.size(), 0.0);
+      accumulate(static_cast<int>(static_cast<long>(ne) * t / threads),
+                 static_cast<int>(static_cast<long>(ne) * (t + 1) / threads),
+                 static_cast<int>(static_cast<long>(ng) * t / threads),
+                 static_cast<int>(static_cast<long>(ng) * (t + 1) / threads),
+                 t == 0 ? f_int : f[t - 1], t == 0 ? values : (K ? v[t - 1].data() : nullptr));
+    } catch (...) {
+      failure[t] = std::current_exception();
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(run, t);
+  run(0);
+  for (std::thread& worker : pool) worker.join();
+  for (const std::exception_ptr& e : failure)
+    if (e) std::rethrow_exception(e);
+  for (int t = 1; t < threads; ++t) {
+    f_int += f[t - 1];
+    if (!K) continue;
+    const std::vector<double>& add = v[t - 1];
+    for (std::size_t q = 0; q < add.size(); ++q) K->values[q] += add[q];
   }
   return true;
 }
@@ -589,7 +642,7 @@ bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, Upper
     std::vector<NodeInteraction> terms;
     node_interactions(problem_, x, theta(z), true, carried_, terms);
     for (const NodeInteraction& t : terms) {
-      add_block(t.node, t.node, t.dxdx, x, K);
+      add_block(t.node, t.node, t.dxdx, x, K.values.data());
       if (theta_equation_ < 0) continue;
       for (int c = 0; c < 3; ++c) {
         const int i = equation_[3 * t.node + c];
@@ -608,7 +661,7 @@ bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, Upper
     const Eigen::Matrix3d mm = t.outward * t.outward.transpose();
     const Eigen::Matrix3d kP = t.force_rate * mm + t.force / t.depth * (t.projector - mm);
     for (int a = 0; a < 4; ++a)
-      for (int b = 0; b < 4; ++b) add_block(nodes[a], nodes[b], c[a] * c[b] * kP, x, K);
+      for (int b = 0; b < 4; ++b) add_block(nodes[a], nodes[b], c[a] * c[b] * kP, x, K.values.data());
   }
   if (theta_equation_ >= 0) {
     const int tt = K.find(theta_equation_, theta_equation_);

@@ -50,6 +50,11 @@ class Assembler {
   // at the reference positions plus `start_displacement` (where the solve starts) if given.
   explicit Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displacement = nullptr);
 
+  // Threads that assemble residual and tangent (each takes a slice of the tets and an own copy of
+  // the tangent's values); 0: one per core. Default 1.
+  void set_threads(int threads);
+  int threads() const { return threads_; }
+
   int num_equations() const { return num_equations_; }
   int theta_equation() const { return theta_equation_; }   // -1 without a hinge
   const UpperMatrix& pattern() const { return pattern_; }
@@ -86,8 +91,9 @@ class Assembler {
                     UpperMatrix* K, const Eigen::Vector3d& n, const Eigen::Vector3d& c,
                     int* bad_element, int* bad_group) const;
   void external_forces(const LoadValues& loads, Eigen::Matrix3Xd& f_ext) const;
+  // Adds ∂r_a/∂x_b into `values` laid out as pattern().
   void add_block(int a, int b, const Eigen::Matrix3d& block, const Eigen::Matrix3Xd& x,
-                 UpperMatrix& K) const;
+                 double* values) const;
 
   const Problem& problem_;
   std::vector<int> equation_;          // per dof
@@ -109,6 +115,7 @@ class Assembler {
   Eigen::Vector3d axis_n_ = Eigen::Vector3d::UnitZ(), axis_c_ = Eigen::Vector3d::Zero();
   std::vector<SurfaceContactSearch> surface_contacts_;   // one per Problem::surface_contacts
   UpperMatrix pattern_;
+  int threads_ = 1;
 
   // Active surface-contact terms at positions x (surface_contact.hpp).
   std::vector<SurfaceContactTerm> surface_terms(const Eigen::Matrix3Xd& x) const;

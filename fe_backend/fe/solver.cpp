@@ -501,7 +501,9 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
   // Validates; surface-contact candidates from where the solve starts.
   const bool resumes = state_in && state_in->initialized &&
                        state_in->displacement.cols() == problem.mesh.num_nodes();
-  const Assembler assembler(problem, resumes ? &state_in->displacement : nullptr);
+  Assembler threaded(problem, resumes ? &state_in->displacement : nullptr);
+  threaded.set_threads(options.assembly_threads);
+  const Assembler& assembler = threaded;
   const Mesh& mesh = problem.mesh;
   State local;
   State& state = state_in ? *state_in : local;

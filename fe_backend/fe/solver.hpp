@@ -91,6 +91,9 @@ struct SolverOptions {
   // full Newton step on θ overshoots by tens of degrees and inverts elements. Newton attempts
   // only; the pseudo-transient steps are damped already.
   double max_hinge_step = 0.0;
+  // Threads assembling residual and tangent (Assembler::set_threads; 0: one per core). The
+  // results of different counts differ by rounding only.
+  int assembly_threads = 0;
   // Adaptive increments, as fractions of a step.
   double min_increment = 1e-4;
   double max_increment = 1.0;
