@@ -513,6 +513,19 @@ TEST(FeSolver, PseudoTransientReachesTheLoadSteppedEquilibrium) {
   EXPECT_NE(c.steps[0].history.back().residual_norms.size(), r.size());
 }
 
+TEST(FeSolver, DivergenceTestWantsTwoRaisedResidualsInARow) {
+  // One raised residual is what a good full step of nearly incompressible tissue may give; two in
+  // a row far above the start end the attempt (the 45k spindle's increment to α = 0.9: 4e-3,
+  // then 16 and 9.7 N).
+  EXPECT_TRUE(diverging({4e-3, 16.0, 9.7}, 100.0));
+  EXPECT_FALSE(diverging({4e-3, 16.0, 0.2}, 100.0));        // back below 100 × the start
+  EXPECT_FALSE(diverging({4e-3, 16.0}, 100.0));             // one step only
+  EXPECT_FALSE(diverging({0.17, 0.17, 0.033, 0.2}, 100.0)); // the increment to α = 0.2
+  EXPECT_TRUE(diverging({1.0, 0.5, 200.0, 300.0}, 100.0));  // later in the solve as well
+  EXPECT_FALSE(diverging({4e-3, 16.0, 9.7}, 0.0));          // off
+  EXPECT_FALSE(diverging({4e-3, 0.3, 0.3}, 100.0));         // 75 × the start
+}
+
 TEST(FeSolver, CrawlTestProjectsTheGeometricRate) {
   // ‖R_k‖ = q^k: reaching the target t takes log t / log q iterations in all, whatever k, so the
   // test must fire exactly when that total exceeds the budget.

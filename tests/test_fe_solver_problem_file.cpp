@@ -46,6 +46,8 @@ pseudo_transient_decay = 0.8
 crawl_window = 12
 forcing_max = 0.001
 shifted_after_indefinite = 1
+assembly_threads = 2
+divergence_factor = 50.0
 )";
 
 std::string error_of(const std::string& text) {
@@ -85,6 +87,8 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   EXPECT_EQ(f.options.crawl_window, 12);
   EXPECT_DOUBLE_EQ(f.options.forcing_max, 0.001);
   EXPECT_EQ(f.options.shifted_after_indefinite, 1);
+  EXPECT_EQ(f.options.assembly_threads, 2);
+  EXPECT_DOUBLE_EQ(f.options.divergence_factor, 50.0);
   const SolveSummary s = solve(f.problem, f.options);
   ASSERT_TRUE(s.converged) << s.report();
   // Total reaction balances the applied traction: 0.01 MPa on 2 x 2 mm².
@@ -138,6 +142,12 @@ TEST(FeProblemFile, OtherBadInput) {
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "shifted_after_indefinite = 1", "shifted_after_indefinite = -2"))
                 .find("[solver].shifted_after_indefinite must be >= 0"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "assembly_threads = 2", "assembly_threads = -1"))
+                .find("[solver].assembly_threads must be >= 0"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "divergence_factor = 50.0", "divergence_factor = 0.5"))
+                .find("[solver].divergence_factor must be > 1 (0: off)"),
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "volume_averaging = \"nodal\"", "volume_averaging = \"hex\""))
                 .find("p.toml:7: [mesh].volume_averaging must be \"nodal\" or \"patch\", not \"hex\""),

@@ -67,6 +67,10 @@ fe::SolverOptions arm_solver_options() {
   // are factored shifted straight away: 922 against 1,206 at the paper's optimum on the coarse
   // mesh (docs/arm.md), where the FE core's spindle is faster trying each tangent plain.
   o.shifted_after_indefinite = 2;
+  // No divergence test: on the arm the full Newton attempts it ends would have converged. At the
+  // paper's optimum on the coarse mesh it raised LS-6 from 172 to 499 Newton iterations (8
+  // increments cut back instead of 1), 1,239 against 934 for the design point (docs/arm.md).
+  o.divergence_factor = 0.0;
   // One thread per design point: a study runs as many design points at once as there are cores.
   o.assembly_threads = 1;
   return o;

@@ -351,7 +351,8 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
                      "crawl_window", "pseudo_transient", "pseudo_transient_shift",
                      "pseudo_transient_iterations", "pseudo_transient_sticky",
                      "pseudo_transient_decay", "reuse_factorization", "max_hinge_step_deg",
-                     "forcing_max", "shifted_after_indefinite"},
+                     "forcing_max", "shifted_after_indefinite", "assembly_threads",
+                     "divergence_factor"},
                  "[solver]");
     SolverOptions& o = out.options;
     if (t.get("residual_tolerance")) o.residual_tolerance = r.positive(t, "residual_tolerance", "[solver]");
@@ -385,6 +386,12 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
         r.integer(t, "shifted_after_indefinite", o.shifted_after_indefinite, "[solver]");
     if (o.shifted_after_indefinite < 0)
       r.fail(t.get("shifted_after_indefinite"), "[solver].shifted_after_indefinite must be >= 0");
+    o.divergence_factor = r.number_or(t, "divergence_factor", o.divergence_factor, "[solver]");
+    if (o.divergence_factor < 0.0 || (o.divergence_factor > 0.0 && o.divergence_factor <= 1.0))
+      r.fail(t.get("divergence_factor"), "[solver].divergence_factor must be > 1 (0: off)");
+    o.assembly_threads = r.integer(t, "assembly_threads", o.assembly_threads, "[solver]");
+    if (o.assembly_threads < 0)
+      r.fail(t.get("assembly_threads"), "[solver].assembly_threads must be >= 0 (0: one per core)");
     if (t.get("pseudo_transient_shift"))
       o.pseudo_transient_shift = r.positive(t, "pseudo_transient_shift", "[solver]");
     o.pseudo_transient_iterations =

@@ -40,6 +40,7 @@ struct NewtonContext {
   std::vector<double> residual_norms;   // ||R||_inf at the start of each Newton iteration
   std::string error;                    // last problem reported by a callback or by KINSOL
   int stagnation_iterations = 0;        // 0: no stagnation test
+  double divergence_factor = 0.0;       // 0: no divergence test (SolverOptions::divergence_factor)
   int crawl_window = 0;                 // 0: no crawl test (SolverOptions::crawl_window)
   int iteration_budget = 0;             // iterations this solve may take
   double target = 0.0;                  // ||R||_inf that counts as converged, N
@@ -97,6 +98,13 @@ int jacobian_function(N_Vector u, N_Vector fu, SUNMatrix, void* user_data, N_Vec
   if (stagnated(ctx->residual_norms, ctx->stagnation_iterations)) {
     ctx->error = "no progress in " + std::to_string(ctx->stagnation_iterations) + " iterations";
     return -1;   // unrecoverable: KINSOL stops and the increment is retried or cut back
+  }
+  if (diverging(ctx->residual_norms, ctx->divergence_factor)) {
+    char msg[120];
+    std::snprintf(msg, sizeof msg, "diverging: ||R|| above %g times its start in two iterations",
+                  ctx->divergence_factor);
+    ctx->error = msg;
+    return -1;
   }
   double rate = 0.0, needed = 0.0;
   if (crawling(ctx->residual_norms, ctx->crawl_window, ctx->target, ctx->iteration_budget, &rate, &needed)) {
@@ -311,6 +319,7 @@ class NewtonSolver {
     ctx_.pseudo_decay = options_.pseudo_transient_decay;
     // The pseudo-transient iteration may pass through a long stretch without progress (the snap).
     ctx_.stagnation_iterations = pseudo_transient ? 0 : options_.stagnation_iterations;
+    ctx_.divergence_factor = pseudo_transient ? 0.0 : options_.divergence_factor;
     // Newton's slow early iterates often turn quadratic; the test is for the damped iteration.
     ctx_.crawl_window = pseudo_transient ? options_.crawl_window : 0;
     ctx_.iteration_budget = pseudo_transient ? options_.pseudo_transient_iterations
@@ -409,6 +418,12 @@ LoadValues interpolate(const LoadValues& a, const LoadValues& b, double t) {
 nlohmann::json vec_json(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
 }  // namespace
+
+bool diverging(const std::vector<double>& norms, double factor) {
+  const std::size_t k = norms.size();
+  return factor > 0.0 && k >= 3 && norms[k - 1] > factor * norms[0] &&
+         norms[k - 2] > factor * norms[0];
+}
 
 bool crawling(const std::vector<double>& norms, int window, double target, int iteration_budget,
               double* rate_out, double* needed_out) {

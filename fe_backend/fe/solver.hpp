@@ -50,6 +50,11 @@ struct SolverOptions {
   // Give up on a Newton solve after this many iterations without a new smallest residual (0:
   // never), instead of spending all max_newton_iterations on a diverging or cycling iterate.
   int stagnation_iterations = 6;
+  // Give up on a Newton solve whose residual has been above this many times its starting value in
+  // two iterations in a row (0: never). A full step of nearly incompressible tissue may raise
+  // ‖R‖ once (see line_search); two raised far above the start mean the iterate has left the
+  // basin, and the stagnation test would take four iterations more to say so.
+  double divergence_factor = 100.0;
   // Pseudo-transient continuation (Kelley & Keyes 1998) for an increment that Newton could not
   // solve, before it is cut back: steps (K + δ diag|K|) Δz = −R with δ = δ0 ‖R‖/‖R_0‖
   // (switched evolution relaxation, Mulder & van Leer 1985), raised by decades where K + δ diag|K|
@@ -169,6 +174,10 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
 // had an attempt stopped at r = 0.38, 22 iterations short of its budget's end; the crawls this
 // test is for fall by 0.95–0.97, docs/arm.md.)
 constexpr double kCrawlRate = 0.8;
+// The divergence test of a Newton solve (SolverOptions::divergence_factor): true when the last
+// two of `norms` (‖R‖ at the start of each iteration, the first where the solve began) are both
+// above factor × the first, after at least one step (0: never).
+bool diverging(const std::vector<double>& norms, double factor);
 bool crawling(const std::vector<double>& norms, int window, double target, int iteration_budget,
               double* rate_out = nullptr, double* needed_out = nullptr);
 
