@@ -183,6 +183,10 @@ TEST(FeAssembly, ThreadedAssemblyMatchesOneThread) {
     ASSERT_GE(p.mesh.num_tets(), 12000);
     Assembler serial(p), threaded(p);
     threaded.set_threads(3);
+    EXPECT_EQ(threaded.threads(), 3);
+    serial.set_threads(0);   // one per core this process may use
+    EXPECT_GE(serial.threads(), 1);
+    serial.set_threads(1);
     std::mt19937_64 rng(9);
     std::uniform_real_distribution<double> u(-0.02, 0.02);
     Eigen::VectorXd z(serial.num_equations());

@@ -1,5 +1,7 @@
 #include "fe_backend/fe/assembly.hpp"
 
+#include <sched.h>
+
 #include <algorithm>
 #include <cmath>
 #include <exception>
@@ -298,7 +300,17 @@ const MaterialParameters& Assembler::tet_material(int e) const {
 
 void Assembler::set_threads(int threads) {
   if (threads < 0) throw std::invalid_argument("assembly threads must be >= 0 (0: one per core)");
-  threads_ = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  if (threads > 0) {
+    threads_ = threads;
+    return;
+  }
+  // The cores this process may run on (taskset, a container's CPU set), not all of the machine's.
+  cpu_set_t allowed;
+  CPU_ZERO(&allowed);
+  const int usable = sched_getaffinity(0, sizeof allowed, &allowed) == 0
+                         ? CPU_COUNT(&allowed)
+                         : static_cast<int>(std::thread::hardware_concurrency());
+  threads_ = std::max(1, usable);
 }
 
 double Assembler::theta(const Eigen::VectorXd& z) const {

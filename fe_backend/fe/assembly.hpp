@@ -51,7 +51,7 @@ class Assembler {
   explicit Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displacement = nullptr);
 
   // Threads that assemble residual and tangent (each takes a slice of the tets and an own copy of
-  // the tangent's values); 0: one per core. Default 1.
+  // the tangent's values); 0: one per core this process may run on. Default 1.
   void set_threads(int threads);
   int threads() const { return threads_; }
 
