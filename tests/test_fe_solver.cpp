@@ -1,8 +1,9 @@
 // FE core assembly and solver: tangent against finite differences of the residual (nodal and
-// patch volume averaging, rigid hinge included), patch test, rigid rotation, hinge lever against a
-// hand calculation and against global moment balance, quadratic convergence of Newton, the
-// pseudo-transient continuation against Newton's equilibrium, and a clean failure report for an
-// impossible load.
+// patch volume averaging, rigid hinge included), threaded against one-thread assembly, patch test,
+// rigid rotation, hinge lever against a hand calculation and against global moment balance,
+// quadratic convergence of Newton, the pseudo-transient continuation and inexact Newton steps
+// against exact Newton's equilibrium, the crawl and divergence tests, and a clean failure report
+// for an impossible load.
 #include <gtest/gtest.h>
 
 #include <cmath>
