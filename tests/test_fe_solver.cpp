@@ -8,6 +8,7 @@
 
 #include <cmath>
 #include <random>
+#include <thread>
 
 #include "fe_backend/fe/assembly.hpp"
 #include "fe_backend/fe/mesh.hpp"
@@ -185,8 +186,9 @@ TEST(FeAssembly, ThreadedAssemblyMatchesOneThread) {
     Assembler serial(p), threaded(p);
     threaded.set_threads(3);
     EXPECT_EQ(threaded.threads(), 3);
-    serial.set_threads(0);   // one per core this process may use
+    serial.set_threads(0);   // one per core this process may use: at least one, at most all
     EXPECT_GE(serial.threads(), 1);
+    EXPECT_LE(serial.threads(), static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
     serial.set_threads(1);
     std::mt19937_64 rng(9);
     std::uniform_real_distribution<double> u(-0.02, 0.02);

@@ -516,9 +516,9 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
   // Validates; surface-contact candidates from where the solve starts.
   const bool resumes = state_in && state_in->initialized &&
                        state_in->displacement.cols() == problem.mesh.num_nodes();
-  Assembler threaded(problem, resumes ? &state_in->displacement : nullptr);
-  threaded.set_threads(options.assembly_threads);
-  const Assembler& assembler = threaded;
+  Assembler configured(problem, resumes ? &state_in->displacement : nullptr);
+  configured.set_threads(options.assembly_threads);
+  const Assembler& assembler = configured;
   const Mesh& mesh = problem.mesh;
   State local;
   State& state = state_in ? *state_in : local;
