@@ -1,7 +1,7 @@
 // FE core assembly and solver: tangent against finite differences of the residual (nodal and
-// patch volume averaging, rigid hinge included), threaded against one-thread assembly, patch test,
-// rigid rotation, hinge lever against a hand calculation and against global moment balance,
-// quadratic convergence of Newton, the pseudo-transient continuation and inexact Newton steps
+// patch volume averaging, rigid hinge included), threaded against one-thread assembly, the
+// scatter tables against searched columns, patch test, rigid rotation, hinge lever against a
+// hand calculation and against global moment balance, quadratic convergence of Newton, the pseudo-transient continuation and inexact Newton steps
 // against exact Newton's equilibrium, the crawl and divergence tests, and a clean failure report
 // for an impossible load.
 #include <gtest/gtest.h>
@@ -210,6 +210,53 @@ TEST(FeAssembly, ThreadedAssemblyMatchesOneThread) {
     }
     EXPECT_GT(largest, 0.0);
     EXPECT_LT(difference, 1e-12 * largest);
+  }
+}
+
+TEST(FeAssembly, ScatterTablesGiveTheSearchedTangent) {
+  // The tangent scattered through the tables built with the pattern is the tangent whose every
+  // entry is found by searching its column, bit for bit: with carried nodes (searched), a
+  // partly fixed node set (entries not stored) and both volume averagings. The product of the
+  // upper-triangle matrix with a vector matches the dense symmetric one.
+  for (VolumeAveraging averaging : kBothAveragings) {
+    SCOPED_TRACE(to_string(averaging));
+    Problem p = hinged_bar_problem();
+    p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(20, 4, 4), 8, 3, 3);
+    distort_interior(p.mesh, 0.2, 3);
+    p.volume_averaging = averaging;
+    std::vector<int>& sliding = p.mesh.node_sets["slide"];   // ymin away from both ends
+    for (int a : p.mesh.node_set("ymin"))
+      if (p.mesh.nodes(0, a) > 1.0 && p.mesh.nodes(0, a) < 19.0) sliding.push_back(a);
+    ASSERT_FALSE(sliding.empty());
+    DirichletCondition slide;
+    slide.node_set = "slide";
+    slide.fixed = {false, true, false};
+    p.dirichlet.push_back(slide);
+    Assembler tables(p), searched(p);
+    searched.set_scatter_tables(false);
+    ASSERT_TRUE(tables.scatter_tables());
+    ASSERT_FALSE(searched.scatter_tables());
+    std::mt19937_64 rng(21);
+    std::uniform_real_distribution<double> u(-0.05, 0.05);
+    Eigen::VectorXd z(tables.num_equations());
+    for (int i = 0; i < z.size(); ++i) z[i] = u(rng);
+    z[tables.theta_equation()] = 0.04;
+    const LoadValues loads = active_loads(p, HingeMode::moment);
+    UpperMatrix Kt = tables.pattern(), Ks = searched.pattern();
+    ASSERT_TRUE(tables.tangent(z, loads, Kt));
+    ASSERT_TRUE(searched.tangent(z, loads, Ks));
+    int differing = 0, nonzero = 0;
+    for (std::size_t q = 0; q < Kt.values.size(); ++q) {
+      differing += Kt.values[q] != Ks.values[q];
+      nonzero += Ks.values[q] != 0.0;
+    }
+    EXPECT_EQ(differing, 0);
+    EXPECT_GT(nonzero, static_cast<int>(Kt.values.size()) / 2);
+    Eigen::VectorXd x(z.size()), y(z.size());
+    for (int i = 0; i < x.size(); ++i) x[i] = u(rng);
+    Kt.multiply(x.data(), y.data());
+    const Eigen::VectorXd dense = Kt.dense() * x;
+    EXPECT_LT((y - dense).cwiseAbs().maxCoeff(), 1e-12 * dense.cwiseAbs().maxCoeff());
   }
 }
 

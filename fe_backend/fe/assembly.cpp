@@ -18,6 +18,10 @@ namespace {
 // microseconds, a tet's stress, tangent and scatter about two.
 constexpr int kMinTetsPerThread = 2000;
 
+// Scatter tables above this size are not built; assembly then searches each column. The nodal
+// 1-ring groups are the large part: about 9 × 15² positions per node.
+constexpr std::size_t kMaxScatterBytes = std::size_t(512) << 20;
+
 Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
   Eigen::Matrix3d m;
   m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
@@ -88,12 +92,24 @@ Eigen::MatrixXd UpperMatrix::dense() const {
 
 void UpperMatrix::multiply(const double* x, double* y) const {
   std::fill(y, y + n, 0.0);
-  for (int j = 0; j < n; ++j)
+  // Column j's own sum is kept in a register: no row of an earlier column is j (rows <= their
+  // column), so y[j] is still 0 here and the sums are the same, in the same order, as adding
+  // into y[j] entry by entry.
+  for (int j = 0; j < n; ++j) {
+    const double xj = x[j];
+    double yj = 0.0;
     for (int p = col_ptr[j]; p < col_ptr[j + 1]; ++p) {
       const int i = row_idx[p];
-      y[i] += values[p] * x[j];
-      if (i != j) y[j] += values[p] * x[i];
+      const double v = values[p];
+      if (i != j) {
+        y[i] += v * xj;
+        yj += v * x[i];
+      } else {
+        yj += v * xj;
+      }
     }
+    y[j] = yj;
+  }
 }
 
 Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displacement)
@@ -292,6 +308,48 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
     std::vector<int>().swap(col);
   }
   pattern_.values.assign(pattern_.row_idx.size(), 0.0);
+  build_scatter_tables();
+}
+
+void Assembler::build_scatter_tables() {
+  const Mesh& mesh = problem_.mesh;
+  const int ne = mesh.num_tets(), ng = static_cast<int>(group_volume_.size());
+  std::size_t group_entries = 0;
+  for (int g = 0; g < ng; ++g) {
+    const std::size_t count = group_node_ptr_[g + 1] - group_node_ptr_[g];
+    group_entries += 9 * count * count;
+  }
+  if (sizeof(int) * (144 * static_cast<std::size_t>(ne) + group_entries) > kMaxScatterBytes) return;
+  // Position of ∂r_(a,r)/∂x_(b,s) in the values, as add_block stores it; -1: not stored.
+  auto position = [&](int a, int r, int b, int s) {
+    const int i = equation_[3 * a + r], j = equation_[3 * b + s];
+    return i >= 0 && j >= 0 && i <= j ? pattern_.find(i, j) : -1;
+  };
+  tet_scatter_.assign(144 * static_cast<std::size_t>(ne), -1);
+  tet_carried_.assign(ne, 0);
+  for (int e = 0; e < ne; ++e) {
+    const auto& t = mesh.tets[e];
+    for (int a : t) tet_carried_[e] = tet_carried_[e] || carried_[a];
+    if (tet_carried_[e]) continue;
+    int* pos = tet_scatter_.data() + 144 * static_cast<std::size_t>(e);
+    for (int c = 0; c < 12; ++c)
+      for (int r = 0; r < 12; ++r) pos[r + 12 * c] = position(t[r / 3], r % 3, t[c / 3], c % 3);
+  }
+  group_scatter_ptr_.assign(ng + 1, 0);
+  group_scatter_.clear();
+  group_scatter_.reserve(group_entries);
+  for (int g = 0; g < ng; ++g) {
+    const int* nodes = group_nodes_.data() + group_node_ptr_[g];
+    const int count = group_node_ptr_[g + 1] - group_node_ptr_[g];
+    bool any_carried = false;
+    for (int i = 0; i < count; ++i) any_carried = any_carried || carried_[nodes[i]];
+    if (!any_carried)
+      for (int i = 0; i < count; ++i)
+        for (int j = 0; j < count; ++j)
+          for (int s = 0; s < 3; ++s)
+            for (int r = 0; r < 3; ++r) group_scatter_.push_back(position(nodes[i], r, nodes[j], s));
+    group_scatter_ptr_[g + 1] = group_scatter_.size();
+  }
 }
 
 const MaterialParameters& Assembler::tet_material(int e) const {
@@ -451,6 +509,7 @@ bool Assembler::element_loop(const Eigen::Matrix3Xd& x, const LoadValues& loads,
 
   // Passes 2 and 3 for the tets [e0, e1) and groups [g0, g1), into f and (with a tangent) the
   // values of K's pattern.
+  const bool tables = scatter_tables();
   auto accumulate = [&](int e0, int e1, int g0, int g1, Eigen::Matrix3Xd& f, double* values) {
     // Pass 2: deviatoric + fibre terms per element, and the volumetric force p̄_e ∇v_e with
     // p̄_e = Σ_{g∋e} w_ge p_g (the derivative of Σ_g V_g U(v_g/V_g)).
@@ -498,6 +557,13 @@ bool Assembler::element_loop(const Eigen::Matrix3Xd& x, const LoadValues& loads,
       Eigen::Vector3d xe[4];
       for (int i = 0; i < 4; ++i) xe[i] = x.col(t[i]);
       volume_hessian(xe, pbar, Ke);
+      if (tables && !tet_carried_[e]) {
+        const int* pos = tet_scatter_.data() + 144 * static_cast<std::size_t>(e);
+        const double* ke = Ke.data();
+        for (int k = 0; k < 144; ++k)
+          if (pos[k] >= 0) values[pos[k]] += ke[k];
+        continue;
+      }
       for (int i = 0; i < 4; ++i)
         for (int j = 0; j < 4; ++j) add_block(t[i], t[j], Ke.block<3, 3>(3 * i, 3 * j), x, values);
     }
@@ -518,6 +584,16 @@ bool Assembler::element_loop(const Eigen::Matrix3Xd& x, const LoadValues& loads,
         for (int i = 0; i < 4; ++i) d[local[mesh.tets[e][i]]] += group_tet_weight_[q] * grad[e][i];
       }
       const double w = dp[g] / group_volume_[g];
+      if (tables && group_scatter_ptr_[g + 1] > group_scatter_ptr_[g]) {
+        const int* pos = group_scatter_.data() + group_scatter_ptr_[g];
+        for (int i = 0; i < count; ++i)
+          for (int j = 0; j < count; ++j, pos += 9) {
+            const Eigen::Matrix3d block = w * d[i] * d[j].transpose();
+            for (int k = 0; k < 9; ++k)
+              if (pos[k] >= 0) values[pos[k]] += block.data()[k];
+          }
+        continue;
+      }
       for (int i = 0; i < count; ++i)
         for (int j = 0; j < count; ++j)
           add_block(nodes[i], nodes[j], w * d[i] * d[j].transpose(), x, values);

@@ -54,6 +54,11 @@ class Assembler {
   // the tangent's values); 0: one per core this process may run on. Default 1.
   void set_threads(int threads);
   int threads() const { return threads_; }
+  // Where each entry of a tet's and a volume group's tangent goes in pattern().values, found once
+  // when the pattern is built (about 0.6 KB per tet; not built above 512 MB), so that assembly
+  // does not search the columns. Off: every entry is searched, as the tables' reference.
+  void set_scatter_tables(bool use) { use_scatter_tables_ = use; }
+  bool scatter_tables() const { return use_scatter_tables_ && !tet_scatter_.empty(); }
 
   int num_equations() const { return num_equations_; }
   int theta_equation() const { return theta_equation_; }   // -1 without a hinge
@@ -116,6 +121,16 @@ class Assembler {
   std::vector<SurfaceContactSearch> surface_contacts_;   // one per Problem::surface_contacts
   UpperMatrix pattern_;
   int threads_ = 1;
+  // Scatter tables (set_scatter_tables): per tet 144 positions of Ke(r, c) in column-major order,
+  // -1 where the entry is not stored (lower triangle, a prescribed dof); per group count² × 9
+  // positions of the (i, j) node blocks. Tets and groups with a node carried by the hinge map
+  // through θ and are searched (tet_carried_, an empty group range).
+  void build_scatter_tables();
+  std::vector<int> tet_scatter_;
+  std::vector<char> tet_carried_;
+  std::vector<std::size_t> group_scatter_ptr_;
+  std::vector<int> group_scatter_;
+  bool use_scatter_tables_ = true;
 
   // Active surface-contact terms at positions x (surface_contact.hpp).
   std::vector<SurfaceContactTerm> surface_terms(const Eigen::Matrix3Xd& x) const;
