@@ -3,8 +3,9 @@
 // motion lies between 40° and 150° (issue goal), the physiology has the right signs (gravity
 // extends with the humerus vertical, extensors extend, flexors flex, the stretched antagonist
 // pulls harder), switching the extensors off returns to the LS-3 state (the law has a
-// potential), the bones are not penetrated by more than 0.2 mm, and LS-7 is eqs. 11–12 of the
-// paper applied to the step angles. About 100 s on two cores (label slow).
+// potential; LS-5 follows its path from LS-4 here, which is what lets the protocol start LS-5
+// from LS-3's state by default, ProtocolOptions::ls5_from_ls3), the bones are not penetrated by more than 0.2 mm, and LS-7 is eqs. 11–12 of the
+// paper applied to the step angles. About 45 s on one core (label slow).
 #include <gtest/gtest.h>
 
 #include "fe_backend/arm/arm_model.hpp"
@@ -17,7 +18,9 @@ TEST(ArmCoarseProtocol, PaperOptimumGivesAPlausibleRangeOfMotion) {
   ASSERT_LE(model.mesh.num_tets(), 8000);   // the coarse level
   const Prestretch optimum = {{"an", 0.41137}, {"bi", 0.1574}, {"ba", 0.35413}, {"br", 0.19412},
                               {"tr", 0.4252}};
-  const ProtocolSummary s = run_protocol(model, optimum);
+  ProtocolOptions options;
+  options.ls5_from_ls3 = false;
+  const ProtocolSummary s = run_protocol(model, optimum, options);
   ASSERT_TRUE(s.converged) << s.failed_step << ": " << s.message;
   ASSERT_EQ(s.steps.size(), 6u);
   const auto& ls3 = s.steps[2];
@@ -29,6 +32,8 @@ TEST(ArmCoarseProtocol, PaperOptimumGivesAPlausibleRangeOfMotion) {
   EXPECT_LT(s.theta_ls3, model.theta_ini_deg - 5.0);              // gravity extends
   EXPECT_LT(s.theta_ex, s.theta_ls3 - 5.0);                       // extensors extend
   EXPECT_NEAR(ls5.theta_deg, s.theta_ls3, 0.05);                  // extensors off: back to LS-3
+  EXPECT_TRUE(ls5.started_from.empty());
+  EXPECT_GT(ls5.newton_iterations, 20);                           // it followed the path
   EXPECT_GT(s.theta_fl, ls5.theta_deg + 5.0);                     // flexors flex
   // The triceps, stretched by the flexion, carries more (passive) force than at LS-3; the
   // active triceps of LS-4 carries far more than either.

@@ -2,7 +2,8 @@
 // spindle across a hinge, humerus and forearm capsules. Physiology checks (flexors flex,
 // extensors extend, gravity extends with the humerus vertical, more biceps pre-stretch gives more
 // flexion, the antagonist's passive force rises as it is stretched), LS-2 holds Θ_ini, the
-// protocol's bookkeeping (eqs. 11-12), the band springs, and bad input before any solve.
+// protocol's bookkeeping (eqs. 11-12), a restored state, the band springs, and bad input before
+// any solve.
 #include <gtest/gtest.h>
 
 #include <set>
@@ -166,6 +167,28 @@ TEST(ArmProtocol, FlexorsFlexExtensorsExtendAntagonistStretched) {
   ASSERT_TRUE(ext.converged) << ext.message;
   EXPECT_LT(ext.theta_deg, p.ls3.theta_deg - 0.5);    // extensors alone extend
   EXPECT_GT(ext.force_N.at("tr"), p.ls3.force_N.at("tr"));
+}
+
+TEST(ArmProtocol, RestoredCheckpointIsTheEquilibriumOfTheSameLoads) {
+  // What LS-5 from LS-3's state does (ProtocolOptions::ls5_from_ls3): after an activation the
+  // state of LS-3 is restored, and the step that switches the activation off again (the loads
+  // of LS-3) finds it in equilibrium: Newton needs no iteration and the angle and forces are
+  // LS-3's. Only the activation's end value matters, so the step is not cut into pieces.
+  ArmSimulation sim(standin(), {{"bi", 0.1}, {"tr", 0.1}}, standin_options());
+  const PassiveStart p = passive_steps(sim);
+  const double M = p.ls2.hinge_moment_Nmm;
+  const ArmSimulation::Checkpoint after_ls3 = sim.checkpoint();
+  const StepRecord flex = sim.load_step("biceps", M, true, {{"bi", 0.05}});
+  ASSERT_TRUE(flex.converged) << flex.message;
+  ASSERT_GT(flex.theta_deg, p.ls3.theta_deg + 0.5);
+  sim.restore(after_ls3);
+  EXPECT_EQ(sim.theta_deg(), p.ls3.theta_deg);
+  const StepRecord off = sim.load_step("off", M, true, {{"bi", 0.0}});
+  ASSERT_TRUE(off.converged) << off.message;
+  EXPECT_EQ(off.newton_iterations, 0);
+  EXPECT_EQ(off.angle_solves, 1);   // one FE solve: no activation pieces
+  EXPECT_NEAR(off.theta_deg, p.ls3.theta_deg, 1e-12);
+  for (const auto& [key, f] : p.ls3.force_N) EXPECT_NEAR(off.force_N.at(key), f, 1e-9 * (1.0 + f)) << key;
 }
 
 TEST(ArmProtocol, LargerBicepsPrestretchGivesMoreFlexion) {

@@ -95,6 +95,7 @@ nlohmann::json StepRecord::to_json() const {
   j["max_muscle_penetration_mm"] = max_muscle_penetration_mm;
   j["muscle_nodes_in_contact"] = muscle_nodes_in_contact;
   if (!deepest_muscle_contact.empty()) j["deepest_muscle_contact"] = deepest_muscle_contact;
+  if (!started_from.empty()) j["started_from"] = started_from;
   if (!message.empty()) j["message"] = message;
   return j;
 }
@@ -130,6 +131,7 @@ std::string ProtocolSummary::report() const {
     os << line;
     for (const auto& [k, f] : s.force_N) os << " " << k << "=" << fmt("%.2f", f);
     os << "\n";
+    if (!s.started_from.empty()) os << "  started from the state of " << s.started_from << "\n";
     if (!s.message.empty()) os << "  " << s.message << "\n";
   }
   if (!first_attempt_failure.empty())
@@ -396,6 +398,15 @@ ArmSimulation::ArmSimulation(const ArmModel& model, const Prestretch& prestretch
 
 ArmSimulation::~ArmSimulation() { delete impl_; }
 
+ArmSimulation::Checkpoint ArmSimulation::checkpoint() const {
+  return {impl_->state, impl_->activation};
+}
+
+void ArmSimulation::restore(const Checkpoint& c) {
+  impl_->state = c.state;
+  impl_->activation = c.activation;
+}
+
 double ArmSimulation::theta_deg() const { return model_.theta_ini_deg + deg(impl_->state.hinge_angle); }
 int ArmSimulation::num_equations() const { return impl_->assembler->num_equations(); }
 const fe::State& ArmSimulation::state() const { return impl_->state; }
@@ -653,7 +664,8 @@ StepRecord ArmSimulation::load_step(const std::string& name, double moment, bool
   // A change of activation is applied in pieces, each followed by the hinge's equilibrium search,
   // so an activating muscle shortens as its force grows instead of being held isometrically where
   // the law is unstable along the fibres (docs/arm.md).
-  const int pieces = ramps.empty() ? 1 : std::max(1, options_.activation_pieces);
+  const bool changes = std::any_of(ramps.begin(), ramps.end(), [](const Ramp& r) { return r.from != r.to; });
+  const int pieces = changes ? std::max(1, options_.activation_pieces) : 1;
   StepRecord total;
   total.name = name;
   total.converged = true;
@@ -768,9 +780,27 @@ ProtocolSummary run_protocol_once(const ArmModel& model, const Prestretch& prest
   if (ok) out.elbow_moment_Nmm = out.steps.back().hinge_moment_Nmm;
   ok = ok && keep(sim.load_step("LS-3 gravity", out.elbow_moment_Nmm, true, {}));
   if (ok) out.theta_ls3 = out.steps.back().theta_deg;
+  const ArmSimulation::Checkpoint after_ls3 = sim.checkpoint();
   ok = ok && keep(sim.load_step("LS-4 extensors", out.elbow_moment_Nmm, true, extensors_on));
   if (ok) out.theta_ex = out.steps.back().theta_deg;
-  ok = ok && keep(sim.load_step("LS-5 extensors off", out.elbow_moment_Nmm, true, extensors_off));
+  if (ok) {
+    // LS-5 from LS-3's equilibrium (ProtocolOptions::ls5_from_ls3), else along the path from LS-4.
+    StepRecord ls5;
+    if (options.ls5_from_ls3) {
+      const ArmSimulation::Checkpoint after_ls4 = sim.checkpoint();
+      sim.restore(after_ls3);
+      ls5 = sim.load_step("LS-5 extensors off", out.elbow_moment_Nmm, true, extensors_off);
+      ls5.started_from = "LS-3";
+      if (!ls5.converged) sim.restore(after_ls4);
+    }
+    if (!ls5.converged) {
+      const StepRecord tried = ls5;
+      ls5 = sim.load_step("LS-5 extensors off", out.elbow_moment_Nmm, true, extensors_off);
+      add_work(ls5, tried);   // the attempt from LS-3's state counts, whether it converged or not
+      ls5.wall_seconds += tried.wall_seconds;
+    }
+    ok = keep(ls5);
+  }
   ok = ok && keep(sim.load_step("LS-6 flexors", out.elbow_moment_Nmm, true, flexors_on));
   if (ok) out.theta_fl = out.steps.back().theta_deg;
   out.converged = ok;

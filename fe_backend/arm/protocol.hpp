@@ -86,6 +86,12 @@ struct ProtocolOptions {
   bool predictor = false;
   // Activation changes are applied in this many pieces, each with its own equilibrium search.
   int activation_pieces = 8;
+  // LS-5 has LS-3's loads (gravity, M_E, no activation), so its quasi-static path from LS-4 ends
+  // in LS-3's equilibrium: over the 16-point robustness sample within 4e-4° of Θ_ls3, at 13 % of
+  // the Newton iterations (docs/arm.md). With this on, LS-5 starts from LS-3's state and Newton
+  // confirms the equilibrium under LS-5's loads; where it does not converge, LS-5 follows the
+  // path from LS-4 as with this off.
+  bool ls5_from_ls3 = true;
   // A step whose force through some insertion exceeds this fails (run_protocol): about 20× the
   // largest PCSA × σ_max.
   double max_insertion_force_N = 1e4;
@@ -115,6 +121,7 @@ struct StepRecord {
   // Parts of wall_seconds spent in the FE solver, failed attempts included (fe::StepSummary).
   double assembly_seconds = 0.0, factorization_seconds = 0.0, solve_seconds = 0.0;
   std::string message;                           // failure report
+  std::string started_from;                      // a step's state it started from, if not the last
   nlohmann::json to_json() const;
 };
 
@@ -179,6 +186,14 @@ class ArmSimulation {
   const ArmModel& model() const { return model_; }
   // Writes one VTU per call (deformed coordinates, displacement, fibre, λ_C, region) to a series.
   void write_vtu(const std::string& directory, double time);
+
+  // The state between steps (displacements, θ, loads, activations), to start a later step from.
+  struct Checkpoint {
+    fe::State state;
+    std::map<std::string, double> activation;
+  };
+  Checkpoint checkpoint() const;
+  void restore(const Checkpoint& c);
 
  private:
   StepRecord run(fe::LoadStep step);
