@@ -1,5 +1,6 @@
 // bench_arm [coarse|medium|fine ...] [--prestretch an=..,...] [--pieces N] [--held] [--reuse]
-//           [--max-hinge-step DEG] [--pt-decay D] [--crawl N] [--volumes nodal|patch] [--verbose]
+//           [--max-hinge-step DEG] [--pt-decay D] [--crawl N] [--volumes nodal|patch] [--ls5-path]
+//           [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
 // solves, peak RSS, and the time per Newton iteration split into assembly, factorization and
@@ -10,7 +11,8 @@
 // steps' trust region on the elbow angle (SolverOptions::max_hinge_step; 0: off); --pt-decay D:
 // the pseudo-transient shift's decay per iteration (SolverOptions::pseudo_transient_decay);
 // --crawl N: the pseudo-transient crawl test's window (SolverOptions::crawl_window; 0: off).
-// --volumes nodal|patch: the volume averaging (ProtocolOptions::volume_averaging).
+// --volumes nodal|patch: the volume averaging (ProtocolOptions::volume_averaging). --ls5-path:
+// LS-5 along its path from LS-4, not from LS-3's state (ProtocolOptions::ls5_from_ls3).
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -30,8 +32,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> levels;
   std::string pre = "an=0.41137,bi=0.1574,ba=0.35413,br=0.19412,tr=0.4252";
   bool verbose = false, free_ramp = true, reuse = false;
-  bool ls5_from_ls3 = arm::ProtocolOptions{}.ls5_from_ls3, pt_sticky = false;
-  bool line_search_retry = arm::ProtocolOptions{}.solver.retry_other_strategy;
+  bool ls5_from_ls3 = arm::ProtocolOptions{}.ls5_from_ls3;
   fe::VolumeAveraging averaging = arm::ProtocolOptions{}.volume_averaging;
   int pieces = arm::ProtocolOptions{}.activation_pieces;
   double max_hinge_step_deg = arm::ProtocolOptions{}.solver.max_hinge_step * 180.0 / M_PI;
@@ -44,8 +45,7 @@ int main(int argc, char** argv) {
     else if (a == "--pieces" && i + 1 < argc) pieces = std::atoi(argv[++i]);
     else if (a == "--held") free_ramp = false;
     else if (a == "--ls5-path") ls5_from_ls3 = false;
-    else if (a == "--pt-sticky") pt_sticky = true;
-    else if (a == "--no-line-search-retry") line_search_retry = false;
+
     else if (a == "--reuse") reuse = true;
     else if (a == "--max-hinge-step" && i + 1 < argc) max_hinge_step_deg = std::atof(argv[++i]);
     else if (a == "--pt-decay" && i + 1 < argc) pt_decay = std::atof(argv[++i]);
@@ -79,8 +79,6 @@ int main(int argc, char** argv) {
       po.solver.crawl_window = crawl_window;
       po.volume_averaging = averaging;
       po.ls5_from_ls3 = ls5_from_ls3;
-      po.solver.pseudo_transient_sticky = pt_sticky;
-      po.solver.retry_other_strategy = line_search_retry;
       const arm::ProtocolSummary s = arm::run_protocol(model, p, po);
       int newton = 0, solves = 0;
       double assembly = 0, factorization = 0, solve = 0;

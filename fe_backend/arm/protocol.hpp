@@ -87,7 +87,7 @@ struct ProtocolOptions {
   // Activation changes are applied in this many pieces, each with its own equilibrium search.
   int activation_pieces = 8;
   // LS-5 has LS-3's loads (gravity, M_E, no activation), so its quasi-static path from LS-4 ends
-  // in LS-3's equilibrium: over the 16-point robustness sample within 4e-4° of Θ_ls3, at 13 % of
+  // in LS-3's equilibrium: over the 16-point robustness sample within 0.0022° of Θ_ls3, at 13 % of
   // the Newton iterations (docs/arm.md). With this on, LS-5 starts from LS-3's state and Newton
   // confirms the equilibrium under LS-5's loads; where it does not converge, LS-5 follows the
   // path from LS-4 as with this off.
