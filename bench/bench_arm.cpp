@@ -1,6 +1,6 @@
 // bench_arm [coarse|medium|fine ...] [--prestretch an=..,...] [--pieces N] [--held] [--reuse]
 //           [--max-hinge-step DEG] [--pt-decay D] [--crawl N] [--volumes nodal|patch] [--ls5-path]
-//           [--verbose]
+//           [--no-predictor] [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
 // solves, peak RSS, and the time per Newton iteration split into assembly, factorization and
@@ -13,6 +13,8 @@
 // --crawl N: the pseudo-transient crawl test's window (SolverOptions::crawl_window; 0: off).
 // --volumes nodal|patch: the volume averaging (ProtocolOptions::volume_averaging). --ls5-path:
 // LS-5 along its path from LS-4, not from LS-3's state (ProtocolOptions::ls5_from_ls3).
+// --no-predictor: no tangent predictor for the first increment of a step that changes no
+// activation (SolverOptions::tangent_predictor).
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -33,6 +35,7 @@ int main(int argc, char** argv) {
   std::string pre = "an=0.41137,bi=0.1574,ba=0.35413,br=0.19412,tr=0.4252";
   bool verbose = false, free_ramp = true, reuse = false;
   bool ls5_from_ls3 = arm::ProtocolOptions{}.ls5_from_ls3;
+  bool predictor = arm::ProtocolOptions{}.solver.tangent_predictor;
   fe::VolumeAveraging averaging = arm::ProtocolOptions{}.volume_averaging;
   int pieces = arm::ProtocolOptions{}.activation_pieces;
   double max_hinge_step_deg = arm::ProtocolOptions{}.solver.max_hinge_step * 180.0 / M_PI;
@@ -45,6 +48,7 @@ int main(int argc, char** argv) {
     else if (a == "--pieces" && i + 1 < argc) pieces = std::atoi(argv[++i]);
     else if (a == "--held") free_ramp = false;
     else if (a == "--ls5-path") ls5_from_ls3 = false;
+    else if (a == "--no-predictor") predictor = false;
 
     else if (a == "--reuse") reuse = true;
     else if (a == "--max-hinge-step" && i + 1 < argc) max_hinge_step_deg = std::atof(argv[++i]);
@@ -79,6 +83,7 @@ int main(int argc, char** argv) {
       po.solver.crawl_window = crawl_window;
       po.volume_averaging = averaging;
       po.ls5_from_ls3 = ls5_from_ls3;
+      po.solver.tangent_predictor = predictor;
       const arm::ProtocolSummary s = arm::run_protocol(model, p, po);
       int newton = 0, solves = 0;
       double assembly = 0, factorization = 0, solve = 0;

@@ -7,6 +7,8 @@
 //   bench_fe --isotonic ...   the insertion free (default: both tendon ends held, isometric)
 //   bench_fe --reuse ...      reuse factorizations as MINRES preconditioners
 //                             (SolverOptions::reuse_factorization)
+//   bench_fe --no-predictor ...  no tangent predictor (SolverOptions::tangent_predictor; the
+//                             activation ramp does not use it, the pre-stretch increment does)
 //   bench_fe --pt-decay D ... the pseudo-transient shift's decay per iteration
 //                             (SolverOptions::pseudo_transient_decay)
 //   bench_fe --crawl N ...    the pseudo-transient crawl test's window
@@ -90,6 +92,7 @@ Problem spindle_problem(double refinement, bool isometric) {
 int main(int argc, char** argv) {
   std::vector<double> targets;
   bool isometric = true, reuse = false;
+  bool predictor = SolverOptions{}.tangent_predictor;
   VolumeAveraging averaging = Problem{}.volume_averaging;
   double pt_decay = SolverOptions{}.pseudo_transient_decay;
   int crawl_window = SolverOptions{}.crawl_window;
@@ -103,6 +106,10 @@ int main(int argc, char** argv) {
     }
     if (std::string(argv[i]) == "--reuse") {
       reuse = true;
+      continue;
+    }
+    if (std::string(argv[i]) == "--no-predictor") {
+      predictor = false;
       continue;
     }
     if (std::string(argv[i]) == "--volumes" && i + 1 < argc) {
@@ -136,7 +143,7 @@ int main(int argc, char** argv) {
     }
     const double n = std::atof(argv[i]);
     if (!(n >= 100)) {
-      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic, --reuse, "
+      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic, --reuse, --no-predictor, "
                    "--volumes V, --pt-decay D, --crawl N, --forcing F, --shifted-after N or --threads N\n",
                    argv[i]);
       return 2;
@@ -162,6 +169,7 @@ int main(int argc, char** argv) {
     SolverOptions options;
     options.growth_factor = 1.0;   // the ramp stays at its 10 increments
     options.reuse_factorization = reuse;
+    options.tangent_predictor = predictor;
     options.pseudo_transient_decay = pt_decay;
     options.crawl_window = crawl_window;
     options.forcing_max = forcing_max;

@@ -1,9 +1,10 @@
 // FE core assembly and solver: tangent against finite differences of the residual (nodal and
 // patch volume averaging, rigid hinge included), threaded against one-thread assembly, the
 // scatter tables against searched columns, patch test, rigid rotation, hinge lever against a
-// hand calculation and against global moment balance, quadratic convergence of Newton, the pseudo-transient continuation and inexact Newton steps
-// against exact Newton's equilibrium, the crawl and divergence tests, and a clean failure report
-// for an impossible load.
+// hand calculation and against global moment balance, quadratic convergence of Newton, the
+// pseudo-transient continuation, inexact Newton steps and the tangent predictor against Newton's
+// equilibrium without them, the crawl and divergence tests, and a clean failure report for an
+// impossible load.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -739,6 +740,73 @@ Problem held_small_bar() {
 
 // An increment that runs out of Newton iterations names where its largest residual is left: a
 // node (free: not on the held end) and its region.
+TEST(FeSolver, TangentPredictorStartsPrescribedStepsNearTheirEquilibrium) {
+  // A muscle block stretched by 20 % (a prescribed displacement of its x = 20 face, the x = 0
+  // face sliding on its plane) and a hinged bar turned by a prescribed 0.15 rad: the first
+  // increment of each step starts from the linearized solution instead of the jump of the
+  // prescribed nodes. Same equilibrium, a far smaller starting residual, fewer iterations (the
+  // predictor's solve counted as one).
+  Problem block;
+  block.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(20, 5, 5), 8, 2, 2);
+  block.regions = {solid_region()};
+  block.regions[0].fibre = Eigen::Vector3d::UnitX();
+  DirichletCondition slide, stretch, ey, ez;
+  slide.node_set = "xmin";
+  slide.fixed = {true, false, false};
+  ey.node_set = "ymin";
+  ey.fixed = {false, true, false};
+  ez.node_set = "zmin";
+  ez.fixed = {false, false, true};
+  stretch.node_set = "xmax";
+  stretch.fixed = {true, false, false};
+  stretch.displacement = Eigen::Vector3d(4.0, 0.0, 0.0);
+  block.dirichlet = {slide, ez, ey, stretch};
+  LoadStep pull;
+  pull.displacement_scale = 1.0;
+  pull.increments = 5;
+  block.steps = {pull};
+
+  Problem lever = hinged_bar_problem();
+  LoadStep turn;
+  turn.hinge_angle = 0.15;
+  turn.increments = 1;
+  lever.steps = {turn};
+
+  for (Problem* p : {&block, &lever}) {
+    SCOPED_TRACE(p == &block ? "block" : "lever");
+    SolverOptions options;
+    options.residual_tolerance = 1e-11;
+    options.growth_factor = 1.0;
+    State with_state, without_state;
+    const SolveSummary with = solve(*p, options, &with_state);
+    options.tangent_predictor = false;
+    const SolveSummary without = solve(*p, options, &without_state);
+    ASSERT_TRUE(with.converged) << with.report();
+    ASSERT_TRUE(without.converged) << without.report();
+    const IncrementRecord &a = with.steps[0].history.at(0), &b = without.steps[0].history.at(0);
+    EXPECT_LT(a.residual_norms.at(0), 0.05 * b.residual_norms.at(0));
+    EXPECT_LT(a.newton_iterations, b.newton_iterations);
+    const double u_max = without_state.displacement.cwiseAbs().maxCoeff();
+    EXPECT_LT((with_state.displacement - without_state.displacement).cwiseAbs().maxCoeff(), 1e-8 * u_max);
+  }
+}
+
+TEST(FeSolver, TangentPredictorLeavesActivationStepsAlone) {
+  // A step that changes an activation starts as without the predictor (SolverOptions): the same
+  // iterations in every increment and the same state.
+  Problem p = bent_activated_bar();
+  SolverOptions options;
+  State with_state, without_state;
+  const SolveSummary with = solve(p, options, &with_state);
+  options.tangent_predictor = false;
+  const SolveSummary without = solve(p, options, &without_state);
+  ASSERT_TRUE(with.converged) << with.report();
+  ASSERT_EQ(with.steps[0].history.size(), without.steps[0].history.size());
+  for (std::size_t k = 0; k < with.steps[0].history.size(); ++k)
+    EXPECT_EQ(with.steps[0].history[k].residual_norms, without.steps[0].history[k].residual_norms) << k;
+  EXPECT_EQ(with_state.displacement, without_state.displacement);
+}
+
 TEST(FeSolver, FailedIncrementNamesItsLargestResidual) {
   Problem p = held_small_bar();
   set_traction_step(p, Eigen::Vector3d(0.0, -0.002, 0.0), FibreLoad{0.0, 0.0}, 1);

@@ -48,6 +48,7 @@ forcing_max = 0.001
 shifted_after_indefinite = 1
 assembly_threads = 2
 divergence_factor = 50.0
+tangent_predictor = false
 )";
 
 std::string error_of(const std::string& text) {
@@ -89,6 +90,8 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   EXPECT_EQ(f.options.shifted_after_indefinite, 1);
   EXPECT_EQ(f.options.assembly_threads, 2);
   EXPECT_DOUBLE_EQ(f.options.divergence_factor, 50.0);
+  EXPECT_FALSE(f.options.tangent_predictor);
+  EXPECT_TRUE(SolverOptions{}.tangent_predictor);
   const SolveSummary s = solve(f.problem, f.options);
   ASSERT_TRUE(s.converged) << s.report();
   // Total reaction balances the applied traction: 0.01 MPa on 2 x 2 mm².

@@ -347,7 +347,7 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     const toml::table& t = r.table(*sn, "[solver]");
     r.check_keys(t, {"residual_tolerance", "absolute_residual_tolerance", "max_newton_iterations",
                      "min_increment", "max_increment", "growth_factor", "cutback_factor",
-                     "line_search", "extrapolate", "verbose", "stagnation_iterations",
+                     "line_search", "extrapolate", "tangent_predictor", "verbose", "stagnation_iterations",
                      "crawl_window", "pseudo_transient", "pseudo_transient_shift",
                      "pseudo_transient_iterations", "pseudo_transient_sticky",
                      "pseudo_transient_decay", "reuse_factorization", "max_hinge_step_deg",
@@ -367,6 +367,7 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     if (o.cutback_factor >= 1.0) r.fail(t.get("cutback_factor"), "[solver].cutback_factor must be < 1");
     o.line_search = r.boolean(t, "line_search", o.line_search, "[solver]");
     o.extrapolate = r.boolean(t, "extrapolate", o.extrapolate, "[solver]");
+    o.tangent_predictor = r.boolean(t, "tangent_predictor", o.tangent_predictor, "[solver]");
     o.verbose = r.boolean(t, "verbose", o.verbose, "[solver]");
     o.stagnation_iterations = r.integer(t, "stagnation_iterations", o.stagnation_iterations, "[solver]");
     if (o.stagnation_iterations < 0)

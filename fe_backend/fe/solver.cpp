@@ -417,6 +417,50 @@ LoadValues interpolate(const LoadValues& a, const LoadValues& b, double t) {
 
 nlohmann::json vec_json(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
+// The tangent (Euler) predictor of an increment from load fraction s0 to s1: z0 + Δz with
+// K(z0) Δz = −(∂R/∂s)(s1 − s0), the load derivative by a one-sided difference over a thousandth
+// of the increment (prescribed displacements and a prescribed θ move with it, the free dofs stay).
+// The hinge angle is held in the linear solve: in angle mode it is set to its value at s1, in
+// moment mode it keeps θ0 (the forearm's condensed stiffness is a few N·mm/deg, so a linear
+// prediction of θ would overshoot, arm/protocol.hpp). Returns false where a residual or the
+// tangent cannot be evaluated (an inverted element) or the linear solve fails; `z` is then unset.
+bool tangent_prediction(const Assembler& assembler, CholmodSolver& linear, NewtonContext& ctx,
+                        const LoadValues& start, const LoadValues& target, double s0, double s1,
+                        const Eigen::VectorXd& z0, Eigen::VectorXd& z) {
+  constexpr double kDifference = 1e-3;   // of the increment
+  const int t = assembler.theta_equation();
+  const LoadValues at0 = interpolate(start, target, s0);
+  const LoadValues at_eps = interpolate(start, target, s0 + kDifference * (s1 - s0));
+  const bool angle = t >= 0 && target.hinge_mode == HingeMode::angle;
+  Eigen::VectorXd z_eps = z0, R0, R_eps;
+  if (angle) z_eps[t] = at_eps.hinge_angle;
+  auto t0 = Clock::now();
+  const bool residuals = assembler.residual(z0, at0, R0) && assembler.residual(z_eps, at_eps, R_eps);
+  // θ held: the tangent of angle mode, whose θ row and column are decoupled.
+  LoadValues held = at0;
+  if (t >= 0) {
+    held.hinge_mode = HingeMode::angle;
+    held.hinge_angle = z0[t];
+  }
+  const bool tangent = residuals && assembler.tangent(z0, held, ctx.K);
+  ctx.assembly_seconds += seconds_since(t0);
+  if (!tangent) return false;
+  Eigen::VectorXd b = -(R_eps - R0) / kDifference, dz(b.size());
+  if (t >= 0) b[t] = 0.0;
+  const double f0 = linear.factorization_seconds();
+  const int n0 = linear.factorizations();
+  t0 = Clock::now();
+  const bool ok = linear.factorize(ctx.K) && linear.solve(b.data(), dz.data());
+  const double factor_seconds = linear.factorization_seconds() - f0;
+  ctx.factorization_seconds += factor_seconds;
+  ctx.solve_seconds += seconds_since(t0) - factor_seconds;
+  ctx.factorizations += linear.factorizations() - n0;
+  if (!ok) return false;
+  z = z0 + dz;
+  if (t >= 0) z[t] = angle ? interpolate(start, target, s1).hinge_angle : z0[t];
+  return true;
+}
+
 }  // namespace
 
 bool diverging(const std::vector<double>& norms, double factor) {
@@ -576,6 +620,11 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
     }
     start.hinge_mode = target.hinge_mode;
 
+    // The tangent predictor leaves out steps that change an activation (SolverOptions).
+    bool activation_changes = false;
+    for (std::size_t r = 0; r < start.fibre.size(); ++r)
+      activation_changes = activation_changes || start.fibre[r].activation != target.fibre[r].activation;
+
     double fraction = 0.0;
     Eigen::VectorXd z_previous;   // configuration before the last converged increment
     bool have_previous = false;
@@ -590,6 +639,26 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
       Eigen::VectorXd z = z_last;
       if (assembler.theta_equation() >= 0 && loads.hinge_mode == HingeMode::angle)
         z[assembler.theta_equation()] = loads.hinge_angle;
+      int predictor_solves = 0;
+      if (options.tangent_predictor && !have_previous && !activation_changes) {
+        // The first increment of a step has no secant: predict it from the tangent where the
+        // start is not already in equilibrium, and keep the prediction where its residual is the
+        // smaller one.
+        Eigen::VectorXd R_start, guess, R_guess;
+        const auto t0 = Clock::now();
+        const bool start_ok = assembler.residual(z, loads, R_start);
+        ctx.assembly_seconds += seconds_since(t0);
+        if (start_ok && R_start.size() > 0 &&
+            R_start.cwiseAbs().maxCoeff() > options.absolute_residual_tolerance) {
+          ++predictor_solves;
+          if (tangent_prediction(assembler, linear, ctx, start, target, fraction, next, z_last, guess)) {
+            const auto t1 = Clock::now();
+            const bool guess_ok = assembler.residual(guess, loads, R_guess);
+            ctx.assembly_seconds += seconds_since(t1);
+            if (guess_ok && R_guess.cwiseAbs().maxCoeff() < R_start.cwiseAbs().maxCoeff()) z = guess;
+          }
+        }
+      }
       if (options.extrapolate && have_previous && previous_increment > 0.0) {
         Eigen::VectorXd guess = z + (next - fraction) / previous_increment * (z_last - z_previous);
         if (assembler.theta_equation() >= 0 && loads.hinge_mode == HingeMode::angle)
@@ -613,7 +682,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
         else attempts.push_back(Attempt::pseudo_transient);
       }
       bool ok = false;
-      int spent = 0;
+      int spent = predictor_solves;   // a predictor's linear solve costs a Newton iteration
       std::string failures;
       for (const Attempt a : attempts) {
         IncrementRecord attempt;

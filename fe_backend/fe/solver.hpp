@@ -47,6 +47,16 @@ struct SolverOptions {
   // Predict each increment by linear extrapolation of the last two converged increments of the
   // step (the secant predictor), instead of starting from the last converged configuration.
   bool extrapolate = true;
+  // Predict the first increment of each step (where there is no secant yet) from the tangent at
+  // the last equilibrium: K Δz = −(∂R/∂s) Δs, with prescribed displacements and a prescribed
+  // hinge angle moved and θ otherwise held (tangent_prediction in solver.cpp). Without it the
+  // increment starts from the jump of the prescribed nodes alone, with the neighbouring elements
+  // sheared. It costs one tangent and one factorization, counted as a Newton iteration. Steps
+  // that change an activation are left out: the prediction holds the geometry's far ends, so an
+  // activating muscle would contract isometrically, onto the descending limb where the law
+  // loses stability along the fibres (docs/fe.md §8), and Newton then fails more often (the
+  // coarse arm's LS-6: 186 → 644 iterations with it, docs/arm.md).
+  bool tangent_predictor = true;
   // Give up on a Newton solve after this many iterations without a new smallest residual (0:
   // never), instead of spending all max_newton_iterations on a diverging or cycling iterate.
   int stagnation_iterations = 6;
