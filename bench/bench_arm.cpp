@@ -49,7 +49,6 @@ int main(int argc, char** argv) {
     else if (a == "--held") free_ramp = false;
     else if (a == "--ls5-path") ls5_from_ls3 = false;
     else if (a == "--no-predictor") predictor = false;
-
     else if (a == "--reuse") reuse = true;
     else if (a == "--max-hinge-step" && i + 1 < argc) max_hinge_step_deg = std::atof(argv[++i]);
     else if (a == "--pt-decay" && i + 1 < argc) pt_decay = std::atof(argv[++i]);

@@ -121,7 +121,8 @@ struct StepRecord {
   // Parts of wall_seconds spent in the FE solver, failed attempts included (fe::StepSummary).
   double assembly_seconds = 0.0, factorization_seconds = 0.0, solve_seconds = 0.0;
   std::string message;                           // failure report
-  std::string started_from;                      // a step's state it started from, if not the last
+  std::string started_from;                      // the step whose end state it started from, if
+                                                 // not the one before it (LS-5: LS-3)
   nlohmann::json to_json() const;
 };
 

@@ -421,8 +421,8 @@ nlohmann::json vec_json(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}
 // K(z0) Δz = −(∂R/∂s)(s1 − s0), the load derivative by a one-sided difference over a thousandth
 // of the increment (prescribed displacements and a prescribed θ move with it, the free dofs stay).
 // The hinge angle is held in the linear solve: in angle mode it is set to its value at s1, in
-// moment mode it keeps θ0 (the forearm's condensed stiffness is a few N·mm/deg, so a linear
-// prediction of θ would overshoot, arm/protocol.hpp). Returns false where a residual or the
+// moment mode it keeps θ0 (a rigid body on a soft hinge, like the elbow model's forearm at a few
+// N·mm/deg, would be overshot by a linear prediction of θ). Returns false where a residual or the
 // tangent cannot be evaluated (an inverted element) or the linear solve fails; `z` is then unset.
 bool tangent_prediction(const Assembler& assembler, CholmodSolver& linear, NewtonContext& ctx,
                         const LoadValues& start, const LoadValues& target, double s0, double s1,
