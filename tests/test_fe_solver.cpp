@@ -115,6 +115,25 @@ LoadValues active_loads(const Problem& p, HingeMode mode) {
   return loads;
 }
 
+// The hinged bar on an nx × ny × nz box mesh, interior nodes moved by up to `distortion`.
+Problem refined_hinged_bar(VolumeAveraging averaging, int nx, int ny, int nz, double distortion,
+                           unsigned seed) {
+  Problem p = hinged_bar_problem();
+  p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(20, 4, 4), nx, ny, nz);
+  distort_interior(p.mesh, distortion, seed);
+  p.volume_averaging = averaging;
+  return p;
+}
+
+// A random state of the hinged bar: every unknown uniform in ±amplitude, then θ.
+Eigen::VectorXd random_state(const Assembler& as, double amplitude, double theta, std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(-amplitude, amplitude);
+  Eigen::VectorXd z(as.num_equations());
+  for (int i = 0; i < z.size(); ++i) z[i] = u(rng);
+  z[as.theta_equation()] = theta;
+  return z;
+}
+
 }  // namespace
 
 TEST(FeAssembly, TangentMatchesFiniteDifferencesWithHingeAndAveragedVolumes) {
@@ -179,10 +198,7 @@ TEST(FeAssembly, ThreadedAssemblyMatchesOneThread) {
   // tangent of a random state assembled by 1 and by 3 threads agree to rounding.
   for (VolumeAveraging averaging : kBothAveragings) {
     SCOPED_TRACE(to_string(averaging));
-    Problem p = hinged_bar_problem();
-    p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(20, 4, 4), 20, 10, 10);
-    distort_interior(p.mesh, 0.05, 5);
-    p.volume_averaging = averaging;
+    const Problem p = refined_hinged_bar(averaging, 20, 10, 10, 0.05, 5);
     ASSERT_GE(p.mesh.num_tets(), 12000);
     Assembler serial(p), threaded(p);
     threaded.set_threads(3);
@@ -192,10 +208,7 @@ TEST(FeAssembly, ThreadedAssemblyMatchesOneThread) {
     EXPECT_LE(serial.threads(), static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
     serial.set_threads(1);
     std::mt19937_64 rng(9);
-    std::uniform_real_distribution<double> u(-0.02, 0.02);
-    Eigen::VectorXd z(serial.num_equations());
-    for (int i = 0; i < z.size(); ++i) z[i] = u(rng);
-    z[serial.theta_equation()] = 0.05;
+    const Eigen::VectorXd z = random_state(serial, 0.02, 0.05, rng);
     const LoadValues loads = active_loads(p, HingeMode::moment);
     Eigen::VectorXd R1, R3;
     ASSERT_TRUE(serial.residual(z, loads, R1));
@@ -221,10 +234,7 @@ TEST(FeAssembly, ScatterTablesGiveTheSearchedTangent) {
   // upper-triangle matrix with a vector matches the dense symmetric one.
   for (VolumeAveraging averaging : kBothAveragings) {
     SCOPED_TRACE(to_string(averaging));
-    Problem p = hinged_bar_problem();
-    p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(20, 4, 4), 8, 3, 3);
-    distort_interior(p.mesh, 0.2, 3);
-    p.volume_averaging = averaging;
+    Problem p = refined_hinged_bar(averaging, 8, 3, 3, 0.2, 3);
     std::vector<int>& sliding = p.mesh.node_sets["slide"];   // ymin away from both ends
     for (int a : p.mesh.node_set("ymin"))
       if (p.mesh.nodes(0, a) > 1.0 && p.mesh.nodes(0, a) < 19.0) sliding.push_back(a);
@@ -238,10 +248,7 @@ TEST(FeAssembly, ScatterTablesGiveTheSearchedTangent) {
     ASSERT_TRUE(tables.scatter_tables());
     ASSERT_FALSE(searched.scatter_tables());
     std::mt19937_64 rng(21);
-    std::uniform_real_distribution<double> u(-0.05, 0.05);
-    Eigen::VectorXd z(tables.num_equations());
-    for (int i = 0; i < z.size(); ++i) z[i] = u(rng);
-    z[tables.theta_equation()] = 0.04;
+    const Eigen::VectorXd z = random_state(tables, 0.05, 0.04, rng);
     const LoadValues loads = active_loads(p, HingeMode::moment);
     UpperMatrix Kt = tables.pattern(), Ks = searched.pattern();
     ASSERT_TRUE(tables.tangent(z, loads, Kt));
@@ -253,8 +260,8 @@ TEST(FeAssembly, ScatterTablesGiveTheSearchedTangent) {
     }
     EXPECT_EQ(differing, 0);
     EXPECT_GT(nonzero, static_cast<int>(Kt.values.size()) / 2);
-    Eigen::VectorXd x(z.size()), y(z.size());
-    for (int i = 0; i < x.size(); ++i) x[i] = u(rng);
+    const Eigen::VectorXd x = random_state(tables, 1.0, 1.0, rng);
+    Eigen::VectorXd y(x.size());
     Kt.multiply(x.data(), y.data());
     const Eigen::VectorXd dense = Kt.dense() * x;
     EXPECT_LT((y - dense).cwiseAbs().maxCoeff(), 1e-12 * dense.cwiseAbs().maxCoeff());
