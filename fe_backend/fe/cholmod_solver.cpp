@@ -88,7 +88,6 @@ struct CholmodSolver::Impl {
   bool reusable = false;    // the current factor may precondition the next tangent
   double factor_seconds = 0.0;           // of the current factor
   int own_iterations = 0;                // MINRES iterations it took on its own tangent
-  double seconds_per_iteration = 0.0;    // of MINRES, last measured
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
   int n = 0;
   double shift_hint = 0.0;           // the σ of the last shifted factor
@@ -408,13 +407,9 @@ bool CholmodSolver::factorize_shifted(const UpperMatrix& M, double min_shift) {
   return true;
 }
 
-int CholmodSolver::timed_minres(const double* b, double* x, double tolerance, int max_iterations,
-                                double* relative_residual) {
-  const auto t0 = std::chrono::steady_clock::now();
+int CholmodSolver::counted_minres(const double* b, double* x, double tolerance, int max_iterations,
+                                  double* relative_residual) {
   const int iterations = impl_->minres(b, x, tolerance, max_iterations, relative_residual);
-  if (iterations > 0)
-    impl_->seconds_per_iteration =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / iterations;
   minres_iterations_ += iterations;
   return iterations;
 }
@@ -432,13 +427,17 @@ bool CholmodSolver::solve(const double* b, double* x, double relative_tolerance)
     case Impl::Active::ldlt: return s.factor_solve(s.LDL, &s.ldl_common, b, x);
     case Impl::Active::stale: {
       // Worth running while cheaper than factoring this tangent and solving with the new factor.
+      // A factorization costs CHOLMOD's flop count of it; a MINRES iteration a pair of triangular
+      // solves (4 nnz(L) flops) and a product with K (4 nnz(K)). Counted, not timed, so that the
+      // Newton path does not depend on the machine's speed.
+      const double per_iteration = 4.0 * s.common.lnz + 4.0 * static_cast<double>(s.K.row_idx.size());
       const double factor_iterations =
-          s.seconds_per_iteration > 0.0 ? s.factor_seconds / s.seconds_per_iteration : 10.0;
+          s.common.fl > 0.0 && per_iteration > 0.0 ? s.common.fl / per_iteration : 10.0;
       const int budget = std::min(options_.reuse_max_iterations,
                                   s.own_iterations + static_cast<int>(factor_iterations));
       const double tolerance = std::max(options_.reuse_tolerance, relative_tolerance);
       double residual = 1.0;
-      const int iterations = timed_minres(b, x, tolerance, budget, &residual);
+      const int iterations = counted_minres(b, x, tolerance, budget, &residual);
       if (residual <= tolerance) {
         if (iterations > s.own_iterations + 0.5 * factor_iterations) s.reusable = false;
         return true;
@@ -449,7 +448,7 @@ bool CholmodSolver::solve(const double* b, double* x, double relative_tolerance)
     }
     case Impl::Active::shifted: {
       double residual = 1.0;
-      s.own_iterations = timed_minres(b, x, std::max(options_.minres_tolerance, relative_tolerance),
+      s.own_iterations = counted_minres(b, x, std::max(options_.minres_tolerance, relative_tolerance),
                                       options_.minres_max_iterations, &residual);
       s.last_minres_iterations = s.own_iterations;
       // Far from equilibrium a strongly indefinite tangent needs a large shift and MINRES would

@@ -102,9 +102,9 @@ class CholmodSolver {
   std::string message_;
 
   bool factorize_now(const UpperMatrix& M);
-  // MINRES with the current factor as preconditioner; counts and times its iterations.
-  int timed_minres(const double* b, double* x, double tolerance, int max_iterations,
-                   double* relative_residual);
+  // MINRES with the current factor as preconditioner; counts its iterations.
+  int counted_minres(const double* b, double* x, double tolerance, int max_iterations,
+                     double* relative_residual);
   // Points CHOLMOD at A, resets the per-factorization state and analyses a new pattern.
   bool begin_factorization(const UpperMatrix& M);
   // Factors A + σ diag|A| for the smallest σ = σ_0 10^k ≤ max_shift that is positive definite.
