@@ -1,6 +1,7 @@
 // bench_arm [coarse|medium|fine ...] [--prestretch an=..,...] [--pieces N] [--held] [--reuse]
 //           [--max-hinge-step DEG] [--pt-decay D] [--crawl N] [--volumes nodal|patch] [--ls5-path]
-//           [--no-predictor] [--verbose]
+//           [--no-predictor] [--no-tables] [--pt-sticky] [--no-line-search-retry] [--search]
+//           [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
 // solves, peak RSS, and the time per Newton iteration split into assembly, factorization and
@@ -14,7 +15,11 @@
 // --volumes nodal|patch: the volume averaging (ProtocolOptions::volume_averaging). --ls5-path:
 // LS-5 along its path from LS-4, not from LS-3's state (ProtocolOptions::ls5_from_ls3).
 // --no-predictor: no tangent predictor for the first increment of a step that changes no
-// activation (SolverOptions::tangent_predictor).
+// activation (SolverOptions::tangent_predictor). --no-tables: no scatter tables
+// (SolverOptions::scatter_tables). --pt-sticky: SolverOptions::pseudo_transient_sticky.
+// --no-line-search-retry: no line-search attempt after full Newton fails
+// (SolverOptions::retry_other_strategy = false). --search: free-hinge steps by the angle search
+// alone (ProtocolOptions::free_ramp and release_in_moment_mode off).
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -36,6 +41,9 @@ int main(int argc, char** argv) {
   bool verbose = false, free_ramp = true, reuse = false;
   bool ls5_from_ls3 = arm::ProtocolOptions{}.ls5_from_ls3;
   bool predictor = arm::ProtocolOptions{}.solver.tangent_predictor;
+  bool tables = arm::ProtocolOptions{}.solver.scatter_tables;
+  bool sticky = arm::ProtocolOptions{}.solver.pseudo_transient_sticky;
+  bool line_search_retry = arm::ProtocolOptions{}.solver.retry_other_strategy, search_only = false;
   fe::VolumeAveraging averaging = arm::ProtocolOptions{}.volume_averaging;
   int pieces = arm::ProtocolOptions{}.activation_pieces;
   double max_hinge_step_deg = arm::ProtocolOptions{}.solver.max_hinge_step * 180.0 / M_PI;
@@ -49,6 +57,10 @@ int main(int argc, char** argv) {
     else if (a == "--held") free_ramp = false;
     else if (a == "--ls5-path") ls5_from_ls3 = false;
     else if (a == "--no-predictor") predictor = false;
+    else if (a == "--no-tables") tables = false;
+    else if (a == "--pt-sticky") sticky = true;
+    else if (a == "--no-line-search-retry") line_search_retry = false;
+    else if (a == "--search") search_only = true;
     else if (a == "--reuse") reuse = true;
     else if (a == "--max-hinge-step" && i + 1 < argc) max_hinge_step_deg = std::atof(argv[++i]);
     else if (a == "--pt-decay" && i + 1 < argc) pt_decay = std::atof(argv[++i]);
@@ -83,6 +95,10 @@ int main(int argc, char** argv) {
       po.volume_averaging = averaging;
       po.ls5_from_ls3 = ls5_from_ls3;
       po.solver.tangent_predictor = predictor;
+      po.solver.scatter_tables = tables;
+      po.solver.pseudo_transient_sticky = sticky;
+      po.solver.retry_other_strategy = line_search_retry;
+      if (search_only) po.free_ramp = po.release_in_moment_mode = false;
       const arm::ProtocolSummary s = arm::run_protocol(model, p, po);
       int newton = 0, solves = 0;
       double assembly = 0, factorization = 0, solve = 0;

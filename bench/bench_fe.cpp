@@ -9,6 +9,8 @@
 //                             (SolverOptions::reuse_factorization)
 //   bench_fe --no-predictor ...  no tangent predictor (SolverOptions::tangent_predictor; the
 //                             activation ramp does not use it, the pre-stretch increment does)
+//   bench_fe --no-tables ...  every tangent entry searched in its column, no scatter tables
+//                             (SolverOptions::scatter_tables; the same tangent bit for bit)
 //   bench_fe --pt-decay D ... the pseudo-transient shift's decay per iteration
 //                             (SolverOptions::pseudo_transient_decay)
 //   bench_fe --crawl N ...    the pseudo-transient crawl test's window
@@ -92,7 +94,7 @@ Problem spindle_problem(double refinement, bool isometric) {
 int main(int argc, char** argv) {
   std::vector<double> targets;
   bool isometric = true, reuse = false;
-  bool predictor = SolverOptions{}.tangent_predictor;
+  bool predictor = SolverOptions{}.tangent_predictor, tables = SolverOptions{}.scatter_tables;
   VolumeAveraging averaging = Problem{}.volume_averaging;
   double pt_decay = SolverOptions{}.pseudo_transient_decay;
   int crawl_window = SolverOptions{}.crawl_window;
@@ -110,6 +112,10 @@ int main(int argc, char** argv) {
     }
     if (std::string(argv[i]) == "--no-predictor") {
       predictor = false;
+      continue;
+    }
+    if (std::string(argv[i]) == "--no-tables") {
+      tables = false;
       continue;
     }
     if (std::string(argv[i]) == "--volumes" && i + 1 < argc) {
@@ -143,7 +149,7 @@ int main(int argc, char** argv) {
     }
     const double n = std::atof(argv[i]);
     if (!(n >= 100)) {
-      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic, --reuse, --no-predictor, "
+      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic, --reuse, --no-predictor, --no-tables, "
                    "--volumes V, --pt-decay D, --crawl N, --forcing F, --shifted-after N or --threads N\n",
                    argv[i]);
       return 2;
@@ -170,6 +176,7 @@ int main(int argc, char** argv) {
     options.growth_factor = 1.0;   // the ramp stays at its 10 increments
     options.reuse_factorization = reuse;
     options.tangent_predictor = predictor;
+    options.scatter_tables = tables;
     options.pseudo_transient_decay = pt_decay;
     options.crawl_window = crawl_window;
     options.forcing_max = forcing_max;

@@ -26,7 +26,7 @@ TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
   const ArmBackendOptions o =
       parse_arm_backend_options(
           "medium,rtol=1e-7,atol=0.05,pieces=4,increments=6,contact_k=250,no-bands,no-muscle-contact,"
-          "max_hinge_step_deg=3,contact_smoothing=0.1,pt_decay=0.7,crawl=7,volumes=patch,ls5-path");
+          "max_hinge_step_deg=3,contact_smoothing=0.1,pt_decay=0.7,crawl=7,volumes=patch,ls5-path,no-predictor");
   EXPECT_EQ(o.level, MeshLevel::medium);
   EXPECT_DOUBLE_EQ(o.protocol.solver.residual_tolerance, 1e-7);
   EXPECT_DOUBLE_EQ(o.protocol.solver.absolute_residual_tolerance, 0.05);
@@ -36,6 +36,7 @@ TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
   EXPECT_EQ(o.protocol.solver.crawl_window, 7);
   EXPECT_EQ(o.protocol.volume_averaging, prestretch::fe::VolumeAveraging::patch);
   EXPECT_FALSE(o.protocol.ls5_from_ls3);
+  EXPECT_FALSE(o.protocol.solver.tangent_predictor);
   EXPECT_TRUE(parse_arm_backend_options("coarse").protocol.ls5_from_ls3);
   EXPECT_EQ(o.protocol.activation_pieces, 4);
   EXPECT_EQ(o.protocol.increments, 6);

@@ -145,10 +145,7 @@ TEST(FeAssembly, TangentMatchesFiniteDifferencesWithHingeAndAveragedVolumes) {
     const Assembler as(p);
     ASSERT_GT(as.theta_equation(), 0);
     std::mt19937_64 rng(3);
-    std::uniform_real_distribution<double> u(-0.15, 0.15);
-    Eigen::VectorXd z(as.num_equations());
-    for (int i = 0; i < z.size(); ++i) z[i] = u(rng);
-    z[as.theta_equation()] = 0.12;
+    const Eigen::VectorXd z = random_state(as, 0.15, 0.12, rng);
     const LoadValues loads = active_loads(p, HingeMode::moment);
 
     UpperMatrix K = as.pattern();
@@ -175,11 +172,8 @@ TEST(FeAssembly, TangentMatchesFiniteDifferencesInAngleMode) {
   const Problem p = hinged_bar_problem();
   const Assembler as(p);
   std::mt19937_64 rng(5);
-  std::uniform_real_distribution<double> u(-0.1, 0.1);
-  Eigen::VectorXd z(as.num_equations());
-  for (int i = 0; i < z.size(); ++i) z[i] = u(rng);
   const LoadValues loads = active_loads(p, HingeMode::angle);
-  z[as.theta_equation()] = loads.hinge_angle;
+  const Eigen::VectorXd z = random_state(as, 0.1, loads.hinge_angle, rng);
   UpperMatrix K = as.pattern();
   ASSERT_TRUE(as.tangent(z, loads, K));
   const Eigen::MatrixXd Ka = K.dense();

@@ -42,6 +42,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       else if (key == "no-bands") o.protocol.bands = false;
       else if (key == "no-muscle-contact") o.protocol.muscle_contact = false;
       else if (key == "ls5-path") o.protocol.ls5_from_ls3 = false;
+      else if (key == "no-predictor") o.protocol.solver.tangent_predictor = false;
       else o.level = parse_mesh_level(key);   // throws listing coarse|medium|fine
     } else if (key == "mesh") {
       o.mesh_file = value;
@@ -88,7 +89,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       throw std::invalid_argument("arm backend: unknown option '" + item +
                                   "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, pieces=, increments=, contact_k=, "
                                   "contact_smoothing=, max_hinge_step_deg=, pt_decay=, crawl=, volumes=nodal|patch, no-contact, no-bands, "
-                                  "no-muscle-contact, ls5-path)");
+                                  "no-muscle-contact, ls5-path, no-predictor)");
     }
     if (end >= s.size()) break;
   }

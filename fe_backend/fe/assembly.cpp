@@ -352,6 +352,17 @@ void Assembler::build_scatter_tables() {
   }
 }
 
+void Assembler::set_scatter_tables(bool use) {
+  if (use) {
+    if (tet_scatter_.empty()) build_scatter_tables();
+    return;
+  }
+  std::vector<int>().swap(tet_scatter_);
+  std::vector<char>().swap(tet_carried_);
+  std::vector<std::size_t>().swap(group_scatter_ptr_);
+  std::vector<int>().swap(group_scatter_);
+}
+
 const MaterialParameters& Assembler::tet_material(int e) const {
   return problem_.regions[tet_setup_[e]].material;
 }

@@ -56,9 +56,10 @@ class Assembler {
   int threads() const { return threads_; }
   // Where each entry of a tet's and a volume group's tangent goes in pattern().values, found once
   // when the pattern is built (about 0.6 KB per tet; not built above 512 MB), so that assembly
-  // does not search the columns. Off: every entry is searched, as the tables' reference.
-  void set_scatter_tables(bool use) { use_scatter_tables_ = use; }
-  bool scatter_tables() const { return use_scatter_tables_ && !tet_scatter_.empty(); }
+  // does not search the columns. Off (the tables freed): every entry is searched, as the tables'
+  // reference.
+  void set_scatter_tables(bool use);
+  bool scatter_tables() const { return !tet_scatter_.empty(); }
 
   int num_equations() const { return num_equations_; }
   int theta_equation() const { return theta_equation_; }   // -1 without a hinge
@@ -130,7 +131,6 @@ class Assembler {
   std::vector<char> tet_carried_;
   std::vector<std::size_t> group_scatter_ptr_;
   std::vector<int> group_scatter_;
-  bool use_scatter_tables_ = true;
 
   // Active surface-contact terms at positions x (surface_contact.hpp).
   std::vector<SurfaceContactTerm> surface_terms(const Eigen::Matrix3Xd& x) const;

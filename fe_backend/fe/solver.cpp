@@ -417,7 +417,7 @@ LoadValues interpolate(const LoadValues& a, const LoadValues& b, double t) {
 
 nlohmann::json vec_json(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
-// The tangent (Euler) predictor of an increment from load fraction s0 to s1: z0 + Δz with
+// The tangent (Euler) predictor of an increment from load fraction s0 to s1 (loads at1): z0 + Δz with
 // K(z0) Δz = −(∂R/∂s)(s1 − s0), the load derivative by a one-sided difference over a thousandth
 // of the increment (prescribed displacements and a prescribed θ move with it, the free dofs stay).
 // The hinge angle is held in the linear solve: in angle mode it is set to its value at s1, in
@@ -426,7 +426,7 @@ nlohmann::json vec_json(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}
 // tangent cannot be evaluated (an inverted element) or the linear solve fails; `z` is then unset.
 bool tangent_prediction(const Assembler& assembler, CholmodSolver& linear, NewtonContext& ctx,
                         const LoadValues& start, const LoadValues& target, double s0, double s1,
-                        const Eigen::VectorXd& z0, Eigen::VectorXd& z) {
+                        const LoadValues& at1, const Eigen::VectorXd& z0, Eigen::VectorXd& z) {
   constexpr double kDifference = 1e-3;   // of the increment
   const int t = assembler.theta_equation();
   const LoadValues at0 = interpolate(start, target, s0);
@@ -457,7 +457,7 @@ bool tangent_prediction(const Assembler& assembler, CholmodSolver& linear, Newto
   ctx.factorizations += linear.factorizations() - n0;
   if (!ok) return false;
   z = z0 + dz;
-  if (t >= 0) z[t] = angle ? interpolate(start, target, s1).hinge_angle : z0[t];
+  if (t >= 0) z[t] = angle ? at1.hinge_angle : z0[t];
   return true;
 }
 
@@ -562,6 +562,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
                        state_in->displacement.cols() == problem.mesh.num_nodes();
   Assembler configured(problem, resumes ? &state_in->displacement : nullptr);
   configured.set_threads(options.assembly_threads);
+  configured.set_scatter_tables(options.scatter_tables);
   const Assembler& assembler = configured;
   const Mesh& mesh = problem.mesh;
   State local;
@@ -651,7 +652,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
         if (start_ok && R_start.size() > 0 &&
             R_start.cwiseAbs().maxCoeff() > options.absolute_residual_tolerance) {
           ++predictor_solves;
-          if (tangent_prediction(assembler, linear, ctx, start, target, fraction, next, z_last, guess)) {
+          if (tangent_prediction(assembler, linear, ctx, start, target, fraction, next, loads, z_last, guess)) {
             const auto t1 = Clock::now();
             const bool guess_ok = assembler.residual(guess, loads, R_guess);
             ctx.assembly_seconds += seconds_since(t1);

@@ -109,6 +109,9 @@ struct SolverOptions {
   // Threads assembling residual and tangent (Assembler::set_threads; 0: one per core). The
   // results of different counts differ by rounding only.
   int assembly_threads = 0;
+  // Scatter the tangent through tables built with the pattern (Assembler::set_scatter_tables);
+  // off, every entry is searched in its column. The same tangent bit for bit either way.
+  bool scatter_tables = true;
   // Adaptive increments, as fractions of a step.
   double min_increment = 1e-4;
   double max_increment = 1.0;
