@@ -1,5 +1,5 @@
 // bench_arm [coarse|medium|fine ...] [--prestretch an=..,...] [--pieces N] [--held] [--reuse]
-//           [--max-hinge-step DEG] [--pt-decay D] [--crawl N] [--volumes nodal|patch] [--ls5-path]
+//           [--max-hinge-step DEG] [--max-turn DEG] [--pt-decay D] [--crawl N] [--volumes nodal|patch] [--ls5-path]
 //           [--no-predictor] [--no-tables] [--pt-sticky] [--no-line-search-retry] [--search]
 //           [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
@@ -9,7 +9,9 @@
 // --pieces N: activation changes in N pieces (ProtocolOptions::activation_pieces); --held: no
 // free-hinge ramp first (ProtocolOptions::free_ramp = false); --reuse: factorizations reused as
 // MINRES preconditioners (SolverOptions::reuse_factorization); --max-hinge-step DEG: the Newton
-// steps' trust region on the elbow angle (SolverOptions::max_hinge_step; 0: off); --pt-decay D:
+// steps' trust region on the elbow angle (SolverOptions::max_hinge_step; 0: off); --max-turn DEG:
+// the turn budget per increment of a free-hinge solve (SolverOptions::max_turn_per_increment; 0:
+// off); --pt-decay D:
 // the pseudo-transient shift's decay per iteration (SolverOptions::pseudo_transient_decay);
 // --crawl N: the pseudo-transient crawl test's window (SolverOptions::crawl_window; 0: off).
 // --volumes nodal|patch: the volume averaging (ProtocolOptions::volume_averaging). --ls5-path:
@@ -47,6 +49,7 @@ int main(int argc, char** argv) {
   fe::VolumeAveraging averaging = arm::ProtocolOptions{}.volume_averaging;
   int pieces = arm::ProtocolOptions{}.activation_pieces;
   double max_hinge_step_deg = arm::ProtocolOptions{}.solver.max_hinge_step * 180.0 / M_PI;
+  double max_turn_deg = arm::ProtocolOptions{}.solver.max_turn_per_increment * 180.0 / M_PI;
   double pt_decay = arm::ProtocolOptions{}.solver.pseudo_transient_decay;
   int crawl_window = arm::ProtocolOptions{}.solver.crawl_window;
   for (int i = 1; i < argc; ++i) {
@@ -63,6 +66,7 @@ int main(int argc, char** argv) {
     else if (a == "--search") search_only = true;
     else if (a == "--reuse") reuse = true;
     else if (a == "--max-hinge-step" && i + 1 < argc) max_hinge_step_deg = std::atof(argv[++i]);
+    else if (a == "--max-turn" && i + 1 < argc) max_turn_deg = std::atof(argv[++i]);
     else if (a == "--pt-decay" && i + 1 < argc) pt_decay = std::atof(argv[++i]);
     else if (a == "--crawl" && i + 1 < argc) crawl_window = std::atoi(argv[++i]);
     else if (a == "--volumes" && i + 1 < argc) {
@@ -90,6 +94,7 @@ int main(int argc, char** argv) {
       po.free_ramp = free_ramp;
       po.solver.reuse_factorization = reuse;
       po.solver.max_hinge_step = max_hinge_step_deg * M_PI / 180.0;
+      po.solver.max_turn_per_increment = max_turn_deg * M_PI / 180.0;
       po.solver.pseudo_transient_decay = pt_decay;
       po.solver.crawl_window = crawl_window;
       po.volume_averaging = averaging;

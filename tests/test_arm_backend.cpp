@@ -26,11 +26,16 @@ TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
   const ArmBackendOptions o =
       parse_arm_backend_options(
           "medium,rtol=1e-7,atol=0.05,pieces=4,increments=6,contact_k=250,no-bands,no-muscle-contact,"
-          "max_hinge_step_deg=3,contact_smoothing=0.1,pt_decay=0.7,crawl=7,volumes=patch,ls5-path,no-predictor");
+          "max_hinge_step_deg=3,max_turn_deg=0,contact_smoothing=0.1,pt_decay=0.7,crawl=7,volumes=patch,ls5-path,no-predictor");
   EXPECT_EQ(o.level, MeshLevel::medium);
   EXPECT_DOUBLE_EQ(o.protocol.solver.residual_tolerance, 1e-7);
   EXPECT_DOUBLE_EQ(o.protocol.solver.absolute_residual_tolerance, 0.05);
   EXPECT_NEAR(o.protocol.solver.max_hinge_step, 3.0 * M_PI / 180.0, 1e-15);
+  EXPECT_EQ(o.protocol.solver.max_turn_per_increment, 0.0);
+  EXPECT_NEAR(parse_arm_backend_options("coarse,max_turn_deg=2").protocol.solver.max_turn_per_increment,
+              2.0 * M_PI / 180.0, 1e-15);
+  EXPECT_NEAR(parse_arm_backend_options("coarse").protocol.solver.max_turn_per_increment,
+              1.5 * M_PI / 180.0, 1e-15);
   EXPECT_DOUBLE_EQ(o.protocol.contact_smoothing, 0.1);
   EXPECT_DOUBLE_EQ(o.protocol.solver.pseudo_transient_decay, 0.7);
   EXPECT_EQ(o.protocol.solver.crawl_window, 7);
@@ -61,6 +66,7 @@ TEST(ArmBackendOptions, BadItemsAreNamed) {
   EXPECT_NE(error_of("pieces=0").find("pieces must be >= 1"), std::string::npos);
   EXPECT_NE(error_of("contact_smoothing=-1").find("contact_smoothing must be >= 0"), std::string::npos);
   EXPECT_NE(error_of("max_hinge_step_deg=-2").find("max_hinge_step_deg must be >= 0"), std::string::npos);
+  EXPECT_NE(error_of("max_turn_deg=-1").find("max_turn_deg must be >= 0"), std::string::npos);
   EXPECT_NE(error_of("pt_decay=1.5").find("pt_decay must be in (0, 1]"), std::string::npos);
   EXPECT_NE(error_of("crawl=2.5").find("crawl must be a whole number >= 0"), std::string::npos);
   EXPECT_NE(error_of("volumes=hex").find("volumes must be nodal or patch, not 'hex'"), std::string::npos);

@@ -399,6 +399,29 @@ TEST(FeSolver, RigidLeverMomentMatchesHandCalculation) {
   EXPECT_GT(sb.steps[1].newton_iterations, sb.steps[1].limited_hinge_steps);
   p.steps[1].increments = 2;
 
+  // A turn budget of 0.03 rad per increment: the first increment turns as far as it must (its
+  // turn is not known before it is solved), each later one is sized from the turn per load of the
+  // one before. cos θ is smooth, so that secant estimate keeps every later turn within 25 % of the
+  // budget; the equilibrium is the same, and the holding step (angle mode) is left alone.
+  {
+    SolverOptions budget = options;
+    budget.max_turn_per_increment = 0.03;
+    std::vector<double> angles;
+    budget.after_increment = [&](const State& st, int step, int) {
+      if (step == 1) angles.push_back(st.hinge_angle);
+    };
+    const SolveSummary st = solve(p, budget);
+    ASSERT_TRUE(st.converged) << st.report();
+    EXPECT_NEAR(st.steps[1].hinge_angle, std::acos(0.6), 1e-9);
+    EXPECT_EQ(st.steps[0].increments, s2.steps[0].increments);
+    ASSERT_GE(angles.size(), 2u);
+    const double first = angles[0] - theta;
+    EXPECT_GT(first, 0.1);   // half the moment change: far more than the budget
+    for (std::size_t i = 1; i < angles.size(); ++i)
+      EXPECT_LE(angles[i] - angles[i - 1], 1.25 * 0.03) << "increment " << i + 1;
+    EXPECT_GE(static_cast<int>(angles.size()), 1 + static_cast<int>((std::acos(0.6) - theta - first) / 0.03));
+  }
+
   // A joint stop at θ_max = 0.3 (stiffness k) and a moment M' = 1.2 P L that the lever alone
   // cannot hold at any angle: the lever rests on the stop where P L cos θ + k (θ − 0.3) = M',
   // found here by bisection on [0.3, 0.5] (the left-hand side rises through M' there).

@@ -42,6 +42,7 @@ prestretch = 0.01
 residual_tolerance = 1e-9
 reuse_factorization = true
 max_hinge_step_deg = 2.5
+max_turn_per_increment_deg = 1.5
 pseudo_transient_decay = 0.8
 crawl_window = 12
 forcing_max = 0.001
@@ -84,6 +85,7 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   EXPECT_DOUBLE_EQ(f.options.residual_tolerance, 1e-9);
   EXPECT_TRUE(f.options.reuse_factorization);
   EXPECT_NEAR(f.options.max_hinge_step, 2.5 * M_PI / 180.0, 1e-15);
+  EXPECT_NEAR(f.options.max_turn_per_increment, 1.5 * M_PI / 180.0, 1e-15);
   EXPECT_DOUBLE_EQ(f.options.pseudo_transient_decay, 0.8);
   EXPECT_EQ(f.options.crawl_window, 12);
   EXPECT_DOUBLE_EQ(f.options.forcing_max, 0.001);
@@ -141,7 +143,7 @@ TEST(FeProblemFile, OtherBadInput) {
                 .find("crawl_window must be >= 0"),
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "forcing_max = 0.001", "forcing_max = 1.0"))
-                .find("p.toml:35: [solver].forcing_max must be in [0, 1)"),
+                .find("p.toml:36: [solver].forcing_max must be in [0, 1)"),
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "shifted_after_indefinite = 1", "shifted_after_indefinite = -2"))
                 .find("[solver].shifted_after_indefinite must be >= 0"),

@@ -71,6 +71,10 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       const double deg = number(key, value);
       if (!(deg >= 0)) throw std::invalid_argument("arm backend: max_hinge_step_deg must be >= 0 (0: off)");
       o.protocol.solver.max_hinge_step = deg * M_PI / 180.0;
+    } else if (key == "max_turn_deg") {
+      const double deg = number(key, value);
+      if (!(deg >= 0)) throw std::invalid_argument("arm backend: max_turn_deg must be >= 0 (0: off)");
+      o.protocol.solver.max_turn_per_increment = deg * M_PI / 180.0;
     } else if (key == "pt_decay") {
       o.protocol.solver.pseudo_transient_decay = number(key, value);
       if (!(o.protocol.solver.pseudo_transient_decay > 0 && o.protocol.solver.pseudo_transient_decay <= 1))
@@ -88,7 +92,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
     } else {
       throw std::invalid_argument("arm backend: unknown option '" + item +
                                   "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, pieces=, increments=, contact_k=, "
-                                  "contact_smoothing=, max_hinge_step_deg=, pt_decay=, crawl=, volumes=nodal|patch, no-contact, no-bands, "
+                                  "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, pt_decay=, crawl=, volumes=nodal|patch, no-contact, no-bands, "
                                   "no-muscle-contact, ls5-path, no-predictor)");
     }
     if (end >= s.size()) break;

@@ -71,6 +71,11 @@ fe::SolverOptions arm_solver_options() {
   // paper's optimum on the coarse mesh it raised LS-6 from 172 to 499 Newton iterations (8
   // increments cut back instead of 1), 1,239 against 934 for the design point (docs/arm.md).
   o.divergence_factor = 0.0;
+  // Free-hinge increments turn the forearm by at most about 1.5° each (after the first of a
+  // solve). Over the 16-point robustness sample: 13,201 → 12,928 Newton iterations, LS-3
+  // 3,491 → 3,174 and 72 → 56 cut-backs in all, every point converged; at the paper's optimum
+  // 834 → 515 (docs/arm.md). 1.5° was the only budget measured over the sample.
+  o.max_turn_per_increment = 1.5 * M_PI / 180.0;
   // One thread per design point: a study runs as many design points at once as there are cores.
   o.assembly_threads = 1;
   return o;

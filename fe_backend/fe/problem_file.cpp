@@ -351,6 +351,7 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
                      "crawl_window", "pseudo_transient", "pseudo_transient_shift",
                      "pseudo_transient_iterations", "pseudo_transient_sticky",
                      "pseudo_transient_decay", "reuse_factorization", "max_hinge_step_deg",
+                     "max_turn_per_increment_deg",
                      "forcing_max", "shifted_after_indefinite", "assembly_threads",
                      "divergence_factor"},
                  "[solver]");
@@ -377,6 +378,8 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     o.pseudo_transient = r.boolean(t, "pseudo_transient", o.pseudo_transient, "[solver]");
     if (t.get("max_hinge_step_deg"))
       o.max_hinge_step = r.positive(t, "max_hinge_step_deg", "[solver]") * M_PI / 180.0;
+    if (t.get("max_turn_per_increment_deg"))
+      o.max_turn_per_increment = r.positive(t, "max_turn_per_increment_deg", "[solver]") * M_PI / 180.0;
     o.pseudo_transient_sticky =
         r.boolean(t, "pseudo_transient_sticky", o.pseudo_transient_sticky, "[solver]");
     o.reuse_factorization = r.boolean(t, "reuse_factorization", o.reuse_factorization, "[solver]");

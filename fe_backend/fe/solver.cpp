@@ -733,6 +733,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
       }
       out.history.push_back(record);
       if (ok) {
+        const double turn = assembler.theta_equation() >= 0 ? assembler.theta(z) - state.hinge_angle : 0.0;
         z_previous = z_last;
         have_previous = true;
         previous_increment = next - fraction;
@@ -755,6 +756,11 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
         if (options.after_increment) options.after_increment(state, static_cast<int>(s), out.increments);
         if (record.newton_iterations <= options.fast_iterations)
           increment = std::min(increment * options.growth_factor, options.max_increment);
+        if (options.max_turn_per_increment > 0.0 && loads.hinge_mode == HingeMode::moment &&
+            std::abs(turn) > 0.0)
+          increment = std::max(std::min(increment, previous_increment * options.max_turn_per_increment /
+                                                       std::abs(turn)),
+                               options.min_increment);
       } else {
         ++out.failed_increments;
         increment *= options.cutback_factor;

@@ -112,6 +112,14 @@ struct SolverOptions {
   // Scatter the tangent through tables built with the pattern (Assembler::set_scatter_tables);
   // off, every entry is searched in its column. The same tangent bit for bit either way.
   bool scatter_tables = true;
+  // Turn budget per increment of a moment-mode step (rad; 0: off): after a converged increment
+  // that turned the hinge by Δθ, the next one is at most budget/|Δθ| times as long (the first
+  // increment of a solve has no such estimate and keeps its size). On the coarse arm an LS-3
+  // increment that turns the forearm by several degrees lands after its first Newton step
+  // with the hinge within 0.1° of its equilibrium but ~1,500 N·mm out of balance, the largest
+  // nodal residuals in brachioradialis' distal tendon, the muscle with the longest lever; the
+  // increments then cycle or need the pseudo-transient continuation (docs/arm.md).
+  double max_turn_per_increment = 0.0;
   // Adaptive increments, as fractions of a step.
   double min_increment = 1e-4;
   double max_increment = 1.0;
