@@ -410,10 +410,14 @@ TEST(FeSolver, RigidLeverMomentMatchesHandCalculation) {
     budget.after_increment = [&](const State& st, int step, int) {
       if (step == 1) angles.push_back(st.hinge_angle);
     };
-    const SolveSummary st = solve(p, budget);
+    // The holding step turns 0.25 rad per increment in angle mode; a budget wrongly applied
+    // there would split its second increment.
+    Problem held_in_two = p;
+    held_in_two.steps[0].increments = 2;
+    const SolveSummary st = solve(held_in_two, budget);
     ASSERT_TRUE(st.converged) << st.report();
     EXPECT_NEAR(st.steps[1].hinge_angle, std::acos(0.6), 1e-9);
-    EXPECT_EQ(st.steps[0].increments, s2.steps[0].increments);
+    EXPECT_EQ(st.steps[0].increments, 2);
     ASSERT_GE(angles.size(), 2u);
     const double first = angles[0] - theta;
     EXPECT_GT(first, 0.1);   // half the moment change: far more than the budget

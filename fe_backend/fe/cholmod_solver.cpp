@@ -86,7 +86,6 @@ struct CholmodSolver::Impl {
   enum class Active { none, llt, shifted, stale, ldlt, lu } active = Active::none;
   int age = 0;              // tangents the current factor has served after its own
   bool reusable = false;    // the current factor may precondition the next tangent
-  double factor_seconds = 0.0;           // of the current factor
   int own_iterations = 0;                // MINRES iterations it took on its own tangent
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
   int n = 0;
@@ -295,8 +294,7 @@ bool CholmodSolver::factorize(const UpperMatrix& M) {
   }
   const auto t0 = std::chrono::steady_clock::now();
   const bool ok = factorize_now(M);
-  s.factor_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  factorization_seconds_ += s.factor_seconds;
+  factorization_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   s.age = 0;
   s.own_iterations = 0;
   s.reusable = ok && (s.active == Impl::Active::llt || s.active == Impl::Active::shifted);

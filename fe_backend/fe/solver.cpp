@@ -756,11 +756,10 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
         if (options.after_increment) options.after_increment(state, static_cast<int>(s), out.increments);
         if (record.newton_iterations <= options.fast_iterations)
           increment = std::min(increment * options.growth_factor, options.max_increment);
-        if (options.max_turn_per_increment > 0.0 && loads.hinge_mode == HingeMode::moment &&
-            std::abs(turn) > 0.0)
-          increment = std::max(std::min(increment, previous_increment * options.max_turn_per_increment /
-                                                       std::abs(turn)),
-                               options.min_increment);
+        if (options.max_turn_per_increment > 0.0 && loads.hinge_mode == HingeMode::moment && turn != 0.0) {
+          const double within_budget = previous_increment * options.max_turn_per_increment / std::abs(turn);
+          increment = std::max(std::min(increment, within_budget), options.min_increment);
+        }
       } else {
         ++out.failed_increments;
         increment *= options.cutback_factor;
