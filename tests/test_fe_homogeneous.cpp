@@ -181,3 +181,47 @@ TEST(FeHomogeneous, ReferenceSolverSatisfiesTheEquations) {
   EXPECT_NEAR(c.cauchy()[2], mu * std::pow(J, -5.0 / 3.0) * (1.3 * 1.3 - lt * lt), 1e-12);
   EXPECT_NEAR(c.cauchy()[0], 0.0, 1e-13);
 }
+
+TEST(FeHomogeneous, FullyActiveMuscleSoftensAlongTheFibre) {
+  // The fibre-direction stiffness dP/dλ of a fully active muscle (α = 1, ε_pre = 0) under
+  // uniaxial stretch along the fibre: from the tensor law (the 1-D reference, lateral stretches
+  // solved, nearly incompressible) and from the incompressible closed form of docs/arm.md
+  // ("Why the active steps fail")
+  //   P(λ) = 2 (λ − λ⁻²)(C1 + C2/λ) + λ [S_pas(λ) + α σ_max f(λ) / λ²],
+  // both by central differences. Where the slope is negative the homogeneous state of a bar is
+  // unstable (it necks along the fibre): the band λ_s ≈ 1.30–1.53 that the spindle's ends and
+  // the arm's extensors reach (docs/fe.md §8).
+  const auto mat = fe::MaterialParameters::muscle();
+  const fe::FibreLoad load{0.0, 1.0};
+  const auto tensor_P = [&](double l) { return fe::uniaxial_along_fibre(mat, load, l).P(2, 2); };
+  const auto closed_form_P = [&](double l) {
+    return 2.0 * (l - 1.0 / (l * l)) * (mat.C1 + mat.C2 / l) +
+           l * (fe::passive_fibre_stress(mat, l) + load.activation * fe::active_fibre_stress(mat, l));
+  };
+  const auto slope = [](const auto& P, double l) {
+    const double h = 1e-5;
+    return (P(l + h) - P(l - h)) / (2.0 * h);
+  };
+  struct Point {
+    double lambda_s, dP_dlambda;   // the table of docs/arm.md, MPa
+  };
+  const Point table[] = {{1.00, 0.46}, {1.10, 0.96}, {1.20, 0.90},  {1.26, 0.36},
+                         {1.30, -0.09}, {1.36, -0.01}, {1.40, -0.04}, {1.46, -0.86},
+                         {1.50, -1.30}, {1.54, 0.39}, {1.60, 3.04}};
+  for (const Point& p : table) {
+    SCOPED_TRACE(p.lambda_s);
+    const double closed_form = slope(closed_form_P, p.lambda_s);
+    EXPECT_NEAR(closed_form, p.dP_dlambda, 0.006);
+    // Near incompressibility (k/μ ≈ 468) changes the lateral stretches by O(μ/k): the slopes
+    // agree to about 1e-4 MPa.
+    EXPECT_NEAR(slope(tensor_P, p.lambda_s), closed_form, 1e-3);
+  }
+  // The unstable band: negative slope from λ_opt through the descending limb, positive on both
+  // sides of it.
+  EXPECT_GT(slope(tensor_P, 1.29), 0.0);
+  for (double l = 1.31; l < 1.525; l += 0.02) EXPECT_LT(slope(tensor_P, l), 0.0) << "λ_s " << l;
+  EXPECT_GT(slope(tensor_P, 1.54), 0.0);
+  // Passive (α = 0) the law is stable throughout.
+  const auto passive_P = [&](double l) { return fe::uniaxial_along_fibre(mat, {0.0, 0.0}, l).P(2, 2); };
+  for (double l = 1.05; l < 1.625; l += 0.05) EXPECT_GT(slope(passive_P, l), 0.0) << "λ_s " << l;
+}
