@@ -223,7 +223,7 @@ TEST(ArmProtocol, BadInputIsRejectedBeforeAnySolve) {
 // A converged step whose insertion force is beyond what a muscle can carry ends the protocol
 // (the guard against spurious equilibria, ProtocolOptions::max_insertion_force_N). With a limit
 // below the stand-in's LS-1 forces it must fire there and name the muscle; the point is then
-// retried once (ProtocolOptions::retry_contact_smoothing).
+// retried (ProtocolOptions::retry_without_predictor, retry_contact_smoothing).
 TEST(ArmProtocol, ImplausibleInsertionForceFailsTheStep) {
   ProtocolOptions o = standin_options();
   ArmSimulation sim(standin(), {{"bi", 0.1}, {"tr", 0.1}}, o);
@@ -238,11 +238,17 @@ TEST(ArmProtocol, ImplausibleInsertionForceFailsTheStep) {
   EXPECT_NE(s.message.find("spurious equilibrium"), std::string::npos) << s.message;
   const std::string key = ls1.force_N.at("bi") > o.max_insertion_force_N ? "bi" : "tr";
   EXPECT_NE(s.message.find("the " + key + " insertion"), std::string::npos) << s.message;
-  // A failed point is run once more with the wider contact onset; this one fails again, and the
-  // summary keeps why the first attempt failed.
+  // A failed point is run once more without the tangent predictor, then with the wider contact
+  // onset; this one fails all three, the summary reports the last and keeps why the first failed.
   EXPECT_NE(s.first_attempt_failure.find("spurious equilibrium"), std::string::npos);
+  EXPECT_EQ(s.retried, "with a wider contact onset");
+  EXPECT_EQ(s.to_json().at("retried"), "with a wider contact onset");
   EXPECT_NE(s.report().find("retried with a wider contact onset"), std::string::npos);
   o.retry_contact_smoothing = 0.0;
+  const ProtocolSummary without = run_protocol(standin(), {{"bi", 0.1}, {"tr", 0.1}}, o);
+  EXPECT_EQ(without.retried, "without the tangent predictor");
+  EXPECT_NE(without.first_attempt_failure.find("spurious equilibrium"), std::string::npos);
+  o.retry_without_predictor = false;
   EXPECT_TRUE(run_protocol(standin(), {{"bi", 0.1}, {"tr", 0.1}}, o).first_attempt_failure.empty());
 }
 

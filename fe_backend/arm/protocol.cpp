@@ -113,7 +113,10 @@ nlohmann::json ProtocolSummary::to_json() const {
                    {"num_nodes", num_nodes}, {"num_tets", num_tets},   {"num_equations", num_equations}};
   j["steps"] = nlohmann::json::array();
   for (const StepRecord& s : steps) j["steps"].push_back(s.to_json());
-  if (!first_attempt_failure.empty()) j["first_attempt_failure"] = first_attempt_failure;
+  if (!first_attempt_failure.empty()) {
+    j["first_attempt_failure"] = first_attempt_failure;
+    j["retried"] = retried;
+  }
   if (!converged) {
     j["failed_step"] = failed_step;
     j["message"] = message;
@@ -140,7 +143,7 @@ std::string ProtocolSummary::report() const {
     if (!s.message.empty()) os << "  " << s.message << "\n";
   }
   if (!first_attempt_failure.empty())
-    os << "retried with a wider contact onset; the first attempt failed: " << first_attempt_failure << "\n";
+    os << "retried " << retried << "; the first attempt failed: " << first_attempt_failure << "\n";
   if (converged) {
     std::snprintf(line, sizeof line,
                   "Θ_ini %.2f  Θ_ls1 %.2f  M_E %.1f N·mm  Θ_ls3 %.2f  Θ_Ex %.2f  Θ_Fl %.2f\n"
@@ -824,13 +827,30 @@ ProtocolSummary run_protocol_once(const ArmModel& model, const Prestretch& prest
 ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch,
                              const ProtocolOptions& options, const std::string& vtu_directory) {
   ProtocolSummary first = run_protocol_once(model, prestretch, options, vtu_directory);
-  if (first.converged || !(options.retry_contact_smoothing > options.contact_smoothing)) return first;
-  ProtocolOptions wider = options;
-  wider.contact_smoothing = options.retry_contact_smoothing;
-  ProtocolSummary second = run_protocol_once(model, prestretch, wider, vtu_directory);
-  second.first_attempt_failure = first.failed_step + ": " + first.message;
-  second.wall_seconds += first.wall_seconds;
-  return second;
+  if (first.converged) return first;
+  // Retries from the start, each changing one thing against the first attempt, until one converges.
+  std::vector<std::pair<std::string, ProtocolOptions>> retries;
+  if (options.retry_without_predictor && options.solver.tangent_predictor) {
+    ProtocolOptions o = options;
+    o.solver.tangent_predictor = false;
+    retries.emplace_back("without the tangent predictor", o);
+  }
+  if (options.retry_contact_smoothing > options.contact_smoothing) {
+    ProtocolOptions o = options;
+    o.contact_smoothing = options.retry_contact_smoothing;
+    retries.emplace_back("with a wider contact onset", o);
+  }
+  ProtocolSummary last = first;
+  double seconds = first.wall_seconds;
+  for (const auto& [how, o] : retries) {
+    last = run_protocol_once(model, prestretch, o, vtu_directory);
+    seconds += last.wall_seconds;
+    last.first_attempt_failure = first.failed_step + ": " + first.message;
+    last.retried = how;
+    if (last.converged) break;
+  }
+  last.wall_seconds = seconds;
+  return last;
 }
 
 }  // namespace prestretch::arm

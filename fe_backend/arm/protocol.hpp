@@ -100,6 +100,12 @@ struct ProtocolOptions {
   // cycling between contact states with a narrow onset (docs/arm.md); a wider one smooths it at
   // the price of a deeper penetration (0.14 mm at the DOE point where it was needed).
   double retry_contact_smoothing = 0.1;
+  // Before that, a design point that failed with the FE tangent predictor on
+  // (fe::SolverOptions::tangent_predictor) is run once more from the start without it (false: no
+  // such retry). The predictor changes the path of the hinge searches: DOE point 3 of
+  // examples/elbow/arm-doe150.toml fails with it in LS-4's last activation piece, also with the
+  // wider onset, and converges without it (docs/arm.md).
+  bool retry_without_predictor = true;
   // Called as each load step of run_protocol ends (progress of a long run).
   std::function<void(const StepRecord&)> after_step;
 };
@@ -134,9 +140,12 @@ struct ProtocolSummary {
   std::vector<StepRecord> steps;
   int num_nodes = 0, num_tets = 0, num_equations = 0;
   double wall_seconds = 0.0;                 // both attempts where it was retried
-  // Non-empty when this is the retry (ProtocolOptions::retry_contact_smoothing): the first
-  // attempt's failed step and reason.
+  // Non-empty when this is a retry (ProtocolOptions::retry_without_predictor,
+  // retry_contact_smoothing): the first attempt's failed step and reason.
   std::string first_attempt_failure;
+  // How the attempt reported here differs from the first ("without the tangent predictor", "with a
+  // wider contact onset"; empty for the first attempt).
+  std::string retried;
   nlohmann::json to_json() const;          // the `arm run` result keys
   std::string report() const;              // a table for the terminal
   // theta_*, M_E, flexion, extension, rom, r, F_<key>_ls4, F_<key>_ls6.
