@@ -139,7 +139,7 @@ struct ProtocolSummary {
   double flexion = 0, extension = 0, rom = 0, r = 0;
   std::vector<StepRecord> steps;
   int num_nodes = 0, num_tets = 0, num_equations = 0;
-  double wall_seconds = 0.0;                 // both attempts where it was retried
+  double wall_seconds = 0.0;                 // all attempts where it was retried
   // Non-empty when this is a retry (ProtocolOptions::retry_without_predictor,
   // retry_contact_smoothing): the first attempt's failed step and reason.
   std::string first_attempt_failure;
