@@ -840,12 +840,13 @@ ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch
     o.contact_smoothing = options.retry_contact_smoothing;
     retries.emplace_back("with a wider contact onset", o);
   }
+  const std::string first_failure = first.failed_step + ": " + first.message;
   ProtocolSummary last = first;
   double seconds = first.wall_seconds;
   for (const auto& [how, o] : retries) {
     last = run_protocol_once(model, prestretch, o, vtu_directory);
     seconds += last.wall_seconds;
-    last.first_attempt_failure = first.failed_step + ": " + first.message;
+    last.first_attempt_failure = first_failure;
     last.retried = how;
     if (last.converged) break;
   }
