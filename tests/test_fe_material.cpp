@@ -207,6 +207,26 @@ double max_abs(const Eigen::MatrixXd& A) { return A.cwiseAbs().maxCoeff(); }
 
 }  // namespace
 
+// The residual takes the stress from deviatoric_stress, the tangent from
+// deviatoric_stress_tangent: the two must agree to the last bit, or a Newton iteration would see
+// the residual of one law and the tangent of another (and the path would change with the split).
+TEST(FeMaterial, StressAloneIsTheStressOfTheTangentBitForBit) {
+  std::mt19937_64 rng(20261218);
+  for (const Case& c : branch_cases())
+    for (int trial = 0; trial < 8; ++trial) {
+      const Vector3d a0 = random_unit(rng);
+      const Matrix3d F = random_F(rng, a0, c.lambda_s - c.prestretch, 0.3);
+      const Matrix3d C = F.transpose() * F;
+      const fe::FibreLoad load{c.prestretch, c.activation};
+      const Matrix3d S = fe::deviatoric_stress(c.params, C, a0, load);
+      const Matrix3d S_tangent = fe::deviatoric_stress_tangent(c.params, C, a0, load).S;
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j)
+          EXPECT_EQ(S(i, j), S_tangent(i, j)) << c.name << " trial " << trial << " (" << i << ", " << j << ")";
+      EXPECT_GT(max_abs(S), 0.0) << c.name;
+    }
+}
+
 TEST(FeMaterial, StressIsTwiceEnergyGradientInEveryBranch) {
   std::mt19937_64 rng(20240113);
   for (const Case& c : branch_cases()) {

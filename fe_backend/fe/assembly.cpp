@@ -537,7 +537,11 @@ bool Assembler::element_loop(const Eigen::Matrix3Xd& x, const LoadValues& loads,
       const FibreLoad load = region_index < static_cast<int>(loads.fibre.size())
                                  ? loads.fibre[region_index]
                                  : FibreLoad{};
-      const StressTangent st = deviatoric_stress_tangent(region.material, C, fibre_[e], load);
+      StressTangent st;   // a residual needs the stress alone
+      if (values)
+        st = deviatoric_stress_tangent(region.material, C, fibre_[e], load);
+      else
+        st.S = deviatoric_stress(region.material, C, fibre_[e], load);
       const double V = volume_[e];
       double pbar = 0.0;
       for (int q = tet_group_ptr_[e]; q < tet_group_ptr_[e + 1]; ++q)

@@ -144,43 +144,75 @@ FibreState fibre_state(const MaterialParameters& p, const Eigen::Matrix3d& C,
   return s;
 }
 
+namespace {
+
+// The isochoric Mooney–Rivlin stress in the form of paper eqs. 3-4 (Crisfield 1997):
+// S_iso = B1 I + B2 C + B3 C⁻¹, with what its tangent needs as well.
+struct Isochoric {
+  Eigen::Matrix3d Ci;
+  double I1, I2, q1, q2;   // q1 = I3^(-1/3), q2 = I3^(-2/3)
+  double B1, B2, B3;
+  Isochoric(const MaterialParameters& p, const Eigen::Matrix3d& C) : Ci(C.inverse()) {
+    I1 = C.trace();
+    I2 = 0.5 * (I1 * I1 - (C * C).trace());
+    q1 = std::pow(C.determinant(), -1.0 / 3.0);
+    q2 = q1 * q1;
+    B1 = 2.0 * p.C1 * q1 + 2.0 * p.C2 * q2 * I1;
+    B2 = -2.0 * p.C2 * q2;
+    B3 = -2.0 / 3.0 * p.C1 * q1 * I1 - 4.0 / 3.0 * p.C2 * q2 * I2;
+  }
+  Eigen::Matrix3d stress(const Eigen::Matrix3d& C) const {
+    return B1 * Eigen::Matrix3d::Identity() + B2 * C + B3 * Ci;
+  }
+};
+
+// The fibre law's scalar s(λ_s) in S_f = s M (passive + γ α active) at the current stretch.
+double fibre_scalar(const MaterialParameters& p, double ls, double ga) {
+  double s = passive_fibre_stress(p, ls);
+  if (ga != 0.0) s += ga * active_fibre_stress(p, ls);
+  return s;
+}
+
+}  // namespace
+
+Eigen::Matrix3d deviatoric_stress(const MaterialParameters& p, const Eigen::Matrix3d& C,
+                                  const Eigen::Vector3d& a0, const FibreLoad& load) {
+  Eigen::Matrix3d S = Isochoric(p, C).stress(C);
+  const double s = fibre_scalar(p, fibre_stretch(C, a0) + load.prestretch, p.gamma * load.activation);
+  if (s != 0.0) {
+    const Eigen::Matrix3d M = a0 * a0.transpose();   // formed first, as in the tangent's S
+    S += s * M;
+  }
+  return S;
+}
+
 StressTangent deviatoric_stress_tangent(const MaterialParameters& p, const Eigen::Matrix3d& C,
                                         const Eigen::Vector3d& a0, const FibreLoad& load) {
   const Eigen::Matrix3d I = Eigen::Matrix3d::Identity();
-  const Eigen::Matrix3d Ci = C.inverse();
-  const double I1 = C.trace();
-  const double I2 = 0.5 * (I1 * I1 - (C * C).trace());
-  const double I3 = C.determinant();
-  const double q1 = std::pow(I3, -1.0 / 3.0);   // I3^(-1/3)
-  const double q2 = q1 * q1;                     // I3^(-2/3)
+  const Isochoric iso(p, C);
+  const Eigen::Matrix3d& Ci = iso.Ci;
+  const double I1 = iso.I1, I2 = iso.I2, q1 = iso.q1, q2 = iso.q2;
 
-  // Paper eqs. 3-4 (Crisfield 1997): S_iso = B1 I + B2 C + B3 C⁻¹.
-  const double B1 = 2.0 * p.C1 * q1 + 2.0 * p.C2 * q2 * I1;
-  const double B2 = -2.0 * p.C2 * q2;
-  const double B3 = -2.0 / 3.0 * p.C1 * q1 * I1 - 4.0 / 3.0 * p.C2 * q2 * I2;
-
-  // Their derivatives with ∂I1/∂C = I, ∂I2/∂C = I1 I - C, ∂I3/∂C = I3 C⁻¹, ∂I3^a/∂C = a I3^a C⁻¹.
+  // Derivatives of B1..B3 with ∂I1/∂C = I, ∂I2/∂C = I1 I - C, ∂I3/∂C = I3 C⁻¹,
+  // ∂I3^a/∂C = a I3^a C⁻¹.
   const Eigen::Matrix3d dB1 = -2.0 / 3.0 * p.C1 * q1 * Ci + 2.0 * p.C2 * q2 * (I - 2.0 / 3.0 * I1 * Ci);
   const Eigen::Matrix3d dB2 = 4.0 / 3.0 * p.C2 * q2 * Ci;
   const Eigen::Matrix3d dB3 = -2.0 / 3.0 * p.C1 * q1 * (I - I1 / 3.0 * Ci) -
                               4.0 / 3.0 * p.C2 * q2 * (I1 * I - C - 2.0 / 3.0 * I2 * Ci);
 
   StressTangent out;
-  out.S = B1 * I + B2 * C + B3 * Ci;
+  out.S = iso.stress(C);
   // ℂ = 2 ∂S/∂C = 2 (I ⊗ ∂B1 + C ⊗ ∂B2 + C⁻¹ ⊗ ∂B3) + 2 B2 I⊙I − 2 B3 C⁻¹⊙C⁻¹.
-  out.tangent = 2.0 * (outer(I, dB1) + outer(C, dB2) + outer(Ci, dB3)) + 2.0 * B2 * sym_product(I) -
-                2.0 * B3 * sym_product(Ci);
+  out.tangent = 2.0 * (outer(I, dB1) + outer(C, dB2) + outer(Ci, dB3)) + 2.0 * iso.B2 * sym_product(I) -
+                2.0 * iso.B3 * sym_product(Ci);
 
   // Fibre terms S_f = s(λ_s) M with ∂λ_C/∂C = M / (2 λ_C): ℂ_f = s'(λ_s) / λ_C M ⊗ M.
   const double lC = fibre_stretch(C, a0);
   const double ls = lC + load.prestretch;
   const double ga = p.gamma * load.activation;
-  double s = passive_fibre_stress(p, ls);
+  const double s = fibre_scalar(p, ls, ga);
   double ds = passive_fibre_slope(p, ls);
-  if (ga != 0.0) {
-    s += ga * active_fibre_stress(p, ls);
-    ds += ga * active_fibre_slope(p, ls);
-  }
+  if (ga != 0.0) ds += ga * active_fibre_slope(p, ls);
   if (s != 0.0 || ds != 0.0) {
     const Eigen::Matrix3d M = a0 * a0.transpose();
     out.S += s * M;

@@ -67,6 +67,9 @@ StressTangent stress_tangent(const MaterialParameters& p, const Eigen::Matrix3d&
 // (averaged nodal pressure): S = S_iso + S_pas + γ α S_act.
 StressTangent deviatoric_stress_tangent(const MaterialParameters& p, const Eigen::Matrix3d& C,
                                         const Eigen::Vector3d& a0, const FibreLoad& load);
+// Its stress alone, bit for bit the same S, for residual evaluations.
+Eigen::Matrix3d deviatoric_stress(const MaterialParameters& p, const Eigen::Matrix3d& C,
+                                  const Eigen::Vector3d& a0, const FibreLoad& load);
 
 // Volumetric energy U(J) = k/2 (J - 1)^2 and its derivatives dU/dJ, d²U/dJ².
 struct Volumetric { double energy, pressure, dpressure_dJ; };
