@@ -129,23 +129,34 @@ int gmsh_nodes_per_element(int type) {
 std::vector<std::array<int, 3>> boundary_faces(const Eigen::Matrix3Xd& nodes,
                                                const std::vector<std::array<int, 4>>& tets) {
   static constexpr int kFace[4][4] = {{1, 2, 3, 0}, {0, 3, 2, 1}, {0, 1, 3, 2}, {0, 2, 1, 3}};
-  std::map<std::array<int, 3>, std::pair<int, std::array<int, 4>>> count;   // sorted face -> uses
+  // Every face of every tet under its sorted node triple; a triple that occurs once is on the
+  // boundary. Sorting a flat list (in the order of the triples) rather than counting in a tree:
+  // the contact search runs this for every converged increment.
+  struct FaceUse {
+    std::array<int, 3> key;
+    std::array<int, 4> nodes;   // the face's three nodes as the tet orders them, then the fourth
+  };
+  std::vector<FaceUse> uses;
+  uses.reserve(4 * tets.size());
   for (const auto& t : tets)
     for (const auto& f : kFace) {
-      std::array<int, 3> key{t[f[0]], t[f[1]], t[f[2]]};
-      std::sort(key.begin(), key.end());
-      auto& entry = count[key];
-      ++entry.first;
-      entry.second = {t[f[0]], t[f[1]], t[f[2]], t[f[3]]};
+      FaceUse u{{t[f[0]], t[f[1]], t[f[2]]}, {t[f[0]], t[f[1]], t[f[2]], t[f[3]]}};
+      std::sort(u.key.begin(), u.key.end());
+      uses.push_back(u);
     }
+  std::sort(uses.begin(), uses.end(), [](const FaceUse& a, const FaceUse& b) { return a.key < b.key; });
   std::vector<std::array<int, 3>> out;
-  for (const auto& [key, entry] : count) {
-    if (entry.first != 1) continue;
-    std::array<int, 3> f{entry.second[0], entry.second[1], entry.second[2]};
-    const Eigen::Vector3d a = nodes.col(f[0]), b = nodes.col(f[1]), c = nodes.col(f[2]);
-    const Eigen::Vector3d d = nodes.col(entry.second[3]);
-    if ((b - a).cross(c - a).dot(d - a) > 0.0) std::swap(f[1], f[2]);
-    out.push_back(f);
+  for (std::size_t i = 0; i < uses.size();) {
+    std::size_t j = i + 1;
+    while (j < uses.size() && uses[j].key == uses[i].key) ++j;
+    if (j == i + 1) {
+      const std::array<int, 4>& n = uses[i].nodes;
+      std::array<int, 3> f{n[0], n[1], n[2]};
+      const Eigen::Vector3d a = nodes.col(f[0]), b = nodes.col(f[1]), c = nodes.col(f[2]);
+      if ((b - a).cross(c - a).dot(nodes.col(n[3]) - a) > 0.0) std::swap(f[1], f[2]);
+      out.push_back(f);
+    }
+    i = j;
   }
   return out;
 }
