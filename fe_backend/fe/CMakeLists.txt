@@ -8,4 +8,10 @@ prestretch_library(fe
 if(OpenMP_CXX_FOUND)
   target_link_libraries(prestretch_fe PRIVATE OpenMP::OpenMP_CXX)
   target_compile_definitions(prestretch_fe PRIVATE PRESTRETCH_HAVE_OPENMP)
+  # Serial OpenMP regions run inline instead of as teams of one (libgomp only; cholmod_solver.cpp).
+  option(PRESTRETCH_INLINE_SERIAL_OPENMP "Run CHOLMOD's serialized OpenMP regions as plain calls (libgomp)" ON)
+  if(PRESTRETCH_INLINE_SERIAL_OPENMP AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    target_compile_definitions(prestretch_fe PRIVATE PRESTRETCH_INLINE_SERIAL_OPENMP)
+    target_link_libraries(prestretch_fe PRIVATE ${CMAKE_DL_LIBS})
+  endif()
 endif()

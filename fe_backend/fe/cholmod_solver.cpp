@@ -13,6 +13,30 @@
 #ifdef PRESTRETCH_HAVE_OPENMP
 #include <omp.h>
 #endif
+#ifdef PRESTRETCH_INLINE_SERIAL_OPENMP
+#include <dlfcn.h>
+#endif
+
+#ifdef PRESTRETCH_INLINE_SERIAL_OPENMP
+// With max-active-levels 0 (SerialOpenMP below) libgomp still runs every region as a team of one:
+// it sets the team up, and ends it with a barrier that wakes waiters by a futex system call even
+// when there are none. CHOLMOD's supernodal factorization opens a region per supernode, about
+// 2,400 per factorization on the coarse arm: 1.3 M system calls per design point, 3.3 of its 12 s
+// of factorization (docs/fe.md §8). This definition of libgomp's entry point for `omp parallel`
+// (GCC's ABI, the same since GCC 4.9) takes precedence over the library's in this program: a
+// region that may not be active runs as a plain call of its body, which is what a team of one
+// thread does (omp_get_thread_num() 0 and omp_get_num_threads() 1 inside it); every other region
+// goes to libgomp. The Newton paths are the same bit for bit with and without it.
+extern "C" void GOMP_parallel(void (*body)(void*), void* data, unsigned num_threads, unsigned flags) {
+  using Entry = void (*)(void (*)(void*), void*, unsigned, unsigned);
+  static const Entry libgomp = reinterpret_cast<Entry>(dlsym(RTLD_NEXT, "GOMP_parallel"));
+  if (omp_get_max_active_levels() == 0 || !libgomp) {
+    body(data);
+    return;
+  }
+  libgomp(body, data, num_threads, flags);
+}
+#endif
 
 namespace prestretch::fe {
 
@@ -74,7 +98,18 @@ double dot(const std::vector<double>& a, const std::vector<double>& b) {
 struct CholmodSolver::Impl {
   cholmod_common common{};
   cholmod_common ldl_common{};
-  cholmod_factor* L = nullptr;       // supernodal LLᵀ (of K, or of the shifted K)
+  // Supernodal LLᵀ of P K Pᵀ (or of the shifted K), P the fill-reducing ordering. CHOLMOD's
+  // supernodal code reads the lower triangle of the matrix it factors; handed K's upper triangle
+  // and P it would build tril(P K Pᵀ) by a transpose into a freshly allocated matrix at every
+  // factorization (on the coarse arm 6.5 % of the run, and most of its page faults). So that
+  // matrix is held here, `permuted`, with a fixed map from K's entries into it, and L is the
+  // analysis of it in its own (natural) order.
+  cholmod_factor* L = nullptr;
+  cholmod_sparse* permuted = nullptr;   // tril(P K Pᵀ): row i of it is row perm[i] of K
+  std::vector<int> to_permuted;         // K.values[q] is permuted->x[to_permuted[q]]
+  std::vector<int> perm;
+  int ordering = CHOLMOD_NATURAL;       // the ordering CHOLMOD chose for K
+  std::vector<double> permuted_b, permuted_x;
   cholmod_factor* LDL = nullptr;     // simplicial LDLᵀ fallback
   cholmod_sparse* A = nullptr;       // points to header once a pattern is set
   cholmod_sparse header{};
@@ -106,6 +141,7 @@ struct CholmodSolver::Impl {
   }
   ~Impl() {
     if (L) cholmod_free_factor(&L, &common);
+    if (permuted) cholmod_free_sparse(&permuted, &common);
     if (LDL) cholmod_free_factor(&LDL, &ldl_common);
     cholmod_finish(&common);
     cholmod_finish(&ldl_common);
@@ -119,6 +155,7 @@ struct CholmodSolver::Impl {
     }
     // New pattern: drop the analyses.
     if (L) cholmod_free_factor(&L, &common);
+    if (permuted) cholmod_free_sparse(&permuted, &common);
     if (LDL) cholmod_free_factor(&LDL, &ldl_common);
     n = M.n;
     K.n = M.n;
@@ -139,11 +176,76 @@ struct CholmodSolver::Impl {
     A = &header;
   }
 
-  bool factor_llt(double* x) {
-    A->x = x;
+  // Chooses the ordering for K's pattern, builds tril(P K Pᵀ)'s pattern and the map into it, and
+  // analyses that matrix as it stands (no ordering, no postorder: P has both already, so the
+  // elimination tree and supernodes are those CHOLMOD finds for K with P).
+  bool analyse() {
     const SerialOpenMP serial;
-    const int ok = cholmod_factorize(A, L, &common);
+    cholmod_factor* ordered = cholmod_analyze(A, &common);
+    if (!ordered) return false;
+    ordering = ordered->ordering;
+    const int* P = static_cast<const int*>(ordered->Perm);
+    perm.assign(P, P + n);
+    cholmod_free_factor(&ordered, &common);
+    std::vector<int> inverse(n);
+    for (int i = 0; i < n; ++i) inverse[perm[i]] = i;
+
+    // Entry q of K (row r ≤ column c) lands in column min(r', c'), row max(r', c') of the
+    // permuted matrix, r' = inverse[r]; rows sorted within each column.
+    std::vector<std::vector<std::pair<int, int>>> columns(n);   // (row, q)
+    for (int c = 0; c < n; ++c)
+      for (int q = K.col_ptr[c]; q < K.col_ptr[c + 1]; ++q) {
+        const int a = inverse[K.row_idx[q]], b = inverse[c];
+        columns[std::min(a, b)].emplace_back(std::max(a, b), q);
+      }
+    const std::size_t nnz = K.row_idx.size();
+    permuted = cholmod_allocate_sparse(n, n, nnz, /*sorted*/ 1, /*packed*/ 1, /*stype*/ -1,
+                                       CHOLMOD_REAL, &common);
+    if (!permuted) return false;
+    int* Pp = static_cast<int*>(permuted->p);
+    int* Pi = static_cast<int*>(permuted->i);
+    to_permuted.assign(nnz, -1);
+    Pp[0] = 0;
+    for (int c = 0; c < n; ++c) {
+      std::sort(columns[c].begin(), columns[c].end());
+      int at = Pp[c];
+      for (const auto& [row, q] : columns[c]) {
+        Pi[at] = row;
+        to_permuted[q] = at++;
+      }
+      Pp[c + 1] = at;
+      std::vector<std::pair<int, int>>().swap(columns[c]);
+    }
+
+    const int methods = common.nmethods, method0 = common.method[0].ordering;
+    const int postorder = common.postorder;
+    common.nmethods = 1;
+    common.method[0].ordering = CHOLMOD_NATURAL;
+    common.postorder = false;
+    L = cholmod_analyze(permuted, &common);
+    common.nmethods = methods;
+    common.method[0].ordering = method0;
+    common.postorder = postorder;
+    permuted_b.resize(n);
+    permuted_x.resize(n);
+    return L != nullptr;
+  }
+
+  bool factor_llt(const double* x) {
+    double* values = static_cast<double*>(permuted->x);
+    const std::size_t nnz = to_permuted.size();
+    for (std::size_t q = 0; q < nnz; ++q) values[to_permuted[q]] = x[q];
+    const SerialOpenMP serial;
+    const int ok = cholmod_factorize(permuted, L, &common);
     return ok && common.status == CHOLMOD_OK && L->minor == L->n;
+  }
+
+  // x = K⁻¹ b with the supernodal factor of P K Pᵀ (or of the shifted matrix).
+  bool llt_solve(const double* b, double* x) {
+    for (int i = 0; i < n; ++i) permuted_b[i] = b[perm[i]];
+    if (!factor_solve(L, &common, permuted_b.data(), permuted_x.data())) return false;
+    for (int i = 0; i < n; ++i) x[perm[i]] = permuted_x[i];
+    return true;
   }
 
   bool factor_ldlt(double* x) {
@@ -178,7 +280,7 @@ struct CholmodSolver::Impl {
     std::vector<double> x(n, 0.0), r1(b, b + n), r2(b, b + n), y(n), v(n), w(n, 0.0), w1(n),
         w2(n, 0.0), Av(n);
     *relative_residual = 1.0;
-    if (!factor_solve(L, &common, r1.data(), y.data())) return 0;
+    if (!llt_solve(r1.data(), y.data())) return 0;
     const double bnorm = std::sqrt(dot(r1, r1));
     if (bnorm == 0.0) {
       std::fill(x_out, x_out + n, 0.0);
@@ -205,7 +307,7 @@ struct CholmodSolver::Impl {
       for (int i = 0; i < n; ++i) y[i] -= (alfa / beta) * r2[i];
       r1.swap(r2);
       r2 = y;
-      if (!factor_solve(L, &common, r2.data(), y.data())) return it;
+      if (!llt_solve(r2.data(), y.data())) return it;
       oldb = beta;
       beta = std::sqrt(std::max(dot(r2, y), 0.0));
       const double oldeps = epsln;
@@ -252,7 +354,7 @@ long CholmodSolver::factor_nonzeros() const {
 
 std::string CholmodSolver::ordering() const {
   if (!impl_->L) return "none";
-  switch (impl_->L->ordering) {
+  switch (impl_->ordering) {
     case CHOLMOD_NATURAL: return "natural";
     case CHOLMOD_AMD: return "AMD";
     case CHOLMOD_METIS: return "METIS";
@@ -270,9 +372,7 @@ bool CholmodSolver::begin_factorization(const UpperMatrix& M) {
   last_shift_ = 0.0;
   message_.clear();
   if (!s.L) {
-    const SerialOpenMP serial;
-    s.L = cholmod_analyze(s.A, &s.common);
-    if (!s.L) {
+    if (!s.analyse()) {
       message_ = "CHOLMOD analysis failed (status " + std::to_string(s.common.status) + ")";
       return false;
     }
@@ -421,7 +521,7 @@ bool CholmodSolver::solve(const double* b, double* x, double relative_tolerance)
       Eigen::Map<Eigen::VectorXd>(x, s.n) = s.lu.solve(bb);
       return s.lu.info() == Eigen::Success;
     }
-    case Impl::Active::llt: return s.factor_solve(s.L, &s.common, b, x);
+    case Impl::Active::llt: return s.llt_solve(b, x);
     case Impl::Active::ldlt: return s.factor_solve(s.LDL, &s.ldl_common, b, x);
     case Impl::Active::stale: {
       // Worth running while cheaper than factoring this tangent and solving with the new factor.
@@ -457,7 +557,7 @@ bool CholmodSolver::solve(const double* b, double* x, double relative_tolerance)
       if (residual <= options_.inexact_tolerance) return true;
       if (s.n > options_.ldlt_max_equations) {
         ++damped_steps_;
-        return s.factor_solve(s.L, &s.common, b, x);
+        return s.llt_solve(b, x);
       }
       // MINRES stalled: factor K itself with LDLᵀ from now on.
       const double* keep = static_cast<const double*>(s.A->x);
