@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <unordered_map>
+#include <utility>
 
 namespace prestretch::fe {
 
@@ -54,20 +55,33 @@ Eigen::Vector3d closest_point_on_triangle(const Eigen::Vector3d& a, const Eigen:
   return a + v * ab + w * ac;
 }
 
-SurfaceContactSearch::SurfaceContactSearch(const Mesh& mesh, const SurfaceContact& contact,
-                                           const Eigen::Matrix3Xd& x, const std::vector<char>& skip)
-    : contact_(contact) {
-  // The master body's tets, its nodes and its outward boundary.
-  std::vector<char> master_region(mesh.region_names.size(), 0), master_node(mesh.num_nodes(), 0);
+std::vector<std::array<int, 3>> master_faces(const Mesh& mesh, const SurfaceContact& contact,
+                                             const std::vector<char>& skip) {
+  std::vector<char> master_region(mesh.region_names.size(), 0);
   for (const std::string& r : contact.master_regions) master_region[mesh.region(r)] = 1;
   std::vector<std::array<int, 4>> tets;
   for (int e = 0; e < mesh.num_tets(); ++e)
-    if (master_region[mesh.tet_region[e]]) {
-      tets.push_back(mesh.tets[e]);
-      for (int a : mesh.tets[e]) master_node[a] = 1;
-    }
+    if (master_region[mesh.tet_region[e]]) tets.push_back(mesh.tets[e]);
+  std::vector<std::array<int, 3>> faces;
   for (const auto& f : boundary_faces(mesh.nodes, tets))
-    if (!skip[f[0]] && !skip[f[1]] && !skip[f[2]]) faces_.push_back(f);
+    if (!skip[f[0]] && !skip[f[1]] && !skip[f[2]]) faces.push_back(f);
+  return faces;
+}
+
+SurfaceContactSearch::SurfaceContactSearch(const Mesh& mesh, const SurfaceContact& contact,
+                                           const Eigen::Matrix3Xd& x, const std::vector<char>& skip)
+    : SurfaceContactSearch(mesh, contact, master_faces(mesh, contact, skip), x, skip) {}
+
+SurfaceContactSearch::SurfaceContactSearch(const Mesh& mesh, const SurfaceContact& contact,
+                                           std::vector<std::array<int, 3>> faces,
+                                           const Eigen::Matrix3Xd& x, const std::vector<char>& skip)
+    : contact_(contact), faces_(std::move(faces)) {
+  // The master body's nodes: a body does not contact itself.
+  std::vector<char> master_region(mesh.region_names.size(), 0), master_node(mesh.num_nodes(), 0);
+  for (const std::string& r : contact.master_regions) master_region[mesh.region(r)] = 1;
+  for (int e = 0; e < mesh.num_tets(); ++e)
+    if (master_region[mesh.tet_region[e]])
+      for (int a : mesh.tets[e]) master_node[a] = 1;
 
   // Uniform grid of cell size h over the faces' bounding boxes grown by the search radius.
   const double R = contact.search_radius;
@@ -185,16 +199,24 @@ void SurfaceContactSearch::active_terms(const Eigen::Matrix3Xd& x,
   }
 }
 
-SurfacePenetration max_surface_penetration(const Problem& problem, const Eigen::Matrix3Xd& x) {
-  SurfacePenetration worst;
-  if (problem.surface_contacts.empty()) return worst;
-  std::vector<char> carried(problem.mesh.num_nodes(), 0);
+SurfaceContactFaces surface_contact_faces(const Problem& problem) {
+  SurfaceContactFaces out;
+  out.carried.assign(problem.mesh.num_nodes(), 0);
   if (problem.hinge)
-    for (int a : problem.mesh.node_set(problem.hinge->node_set)) carried[a] = 1;
+    for (int a : problem.mesh.node_set(problem.hinge->node_set)) out.carried[a] = 1;
+  for (const SurfaceContact& c : problem.surface_contacts)
+    out.faces.push_back(master_faces(problem.mesh, c, out.carried));
+  return out;
+}
+
+SurfacePenetration max_surface_penetration(const Problem& problem, const SurfaceContactFaces& faces,
+                                           const Eigen::Matrix3Xd& x) {
+  SurfacePenetration worst;
   std::vector<SurfaceContactTerm> terms;
-  for (const SurfaceContact& c : problem.surface_contacts) {
+  for (std::size_t k = 0; k < problem.surface_contacts.size(); ++k) {
+    const SurfaceContact& c = problem.surface_contacts[k];
     terms.clear();
-    SurfaceContactSearch(problem.mesh, c, x, carried).active_terms(x, terms);
+    SurfaceContactSearch(problem.mesh, c, faces.faces.at(k), x, faces.carried).active_terms(x, terms);
     worst.nodes_in_contact += static_cast<int>(terms.size());
     for (const SurfaceContactTerm& t : terms)
       if (t.depth > worst.depth) {

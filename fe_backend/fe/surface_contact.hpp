@@ -44,6 +44,10 @@ class SurfaceContactSearch {
   // out (the assembler skips nodes carried by the hinge).
   SurfaceContactSearch(const Mesh& mesh, const SurfaceContact& contact, const Eigen::Matrix3Xd& x,
                        const std::vector<char>& skip);
+  // The same with the master triangles given (master_faces(mesh, contact, skip)).
+  SurfaceContactSearch(const Mesh& mesh, const SurfaceContact& contact,
+                       std::vector<std::array<int, 3>> faces, const Eigen::Matrix3Xd& x,
+                       const std::vector<char>& skip);
 
   const std::vector<std::array<int, 3>>& faces() const { return faces_; }
   const std::vector<int>& slaves() const { return slaves_; }
@@ -60,14 +64,27 @@ class SurfaceContactSearch {
   std::vector<int> slaves_, candidate_ptr_, candidates_;
 };
 
-// Deepest surface-contact penetration at positions x (candidates searched at x; nodes carried by
-// the problem's hinge take no part), the contact's name and the nodes in contact.
+// The outward boundary triangles of contact.master_regions without a skipped node.
+std::vector<std::array<int, 3>> master_faces(const Mesh& mesh, const SurfaceContact& contact,
+                                             const std::vector<char>& skip);
+
+// What the penetration check needs of the mesh's topology, found once per problem: the nodes
+// carried by the hinge (they take no part) and the master triangles of each surface contact.
+struct SurfaceContactFaces {
+  std::vector<char> carried;
+  std::vector<std::vector<std::array<int, 3>>> faces;   // per Problem::surface_contacts
+};
+SurfaceContactFaces surface_contact_faces(const Problem& problem);
+
+// Deepest surface-contact penetration at positions x (candidates searched at x), the contact's
+// name and the nodes in contact.
 struct SurfacePenetration {
   double depth = 0.0;   // mm
   std::string contact;
   int nodes_in_contact = 0;
 };
-SurfacePenetration max_surface_penetration(const Problem& problem, const Eigen::Matrix3Xd& x);
+SurfacePenetration max_surface_penetration(const Problem& problem, const SurfaceContactFaces& faces,
+                                           const Eigen::Matrix3Xd& x);
 
 // Closest point of the triangle (a, b, c) to y, with its barycentric coordinates; *interior is
 // true when it lies inside the triangle (not on an edge or vertex).
