@@ -130,8 +130,8 @@ std::vector<std::array<int, 3>> boundary_faces(const Eigen::Matrix3Xd& nodes,
                                                const std::vector<std::array<int, 4>>& tets) {
   static constexpr int kFace[4][4] = {{1, 2, 3, 0}, {0, 3, 2, 1}, {0, 1, 3, 2}, {0, 2, 1, 3}};
   // Every face of every tet under its sorted node triple; a triple that occurs once is on the
-  // boundary. Sorting a flat list (in the order of the triples) rather than counting in a tree:
-  // the contact search runs this for every converged increment.
+  // boundary. A sorted flat list (in the order of the triples, as a tree would give them) is
+  // several times cheaper than counting in a tree; every contact search starts from this.
   struct FaceUse {
     std::array<int, 3> key;
     std::array<int, 4> nodes;   // the face's three nodes as the tet orders them, then the fourth
