@@ -429,14 +429,14 @@ StepRecord ArmSimulation::run(fe::LoadStep step) {
   p.steps = {step};
   fe::SolverOptions so = options_.solver;
   fe::Penetration worst;
-  const fe::SurfaceContactFaces contact_faces = fe::surface_contact_faces(p);
+  const fe::SurfaceContactMasters contact_masters = fe::surface_contact_masters(p);
   so.after_increment = [&](const fe::State& s, int, int) {
     const Eigen::Matrix3Xd x = p.mesh.nodes + s.displacement;
     if (!p.contacts.empty()) {
       const fe::Penetration pen = fe::max_penetration(p, x, s.hinge_angle);
       if (pen.depth > worst.depth) worst = pen;
     }
-    const fe::SurfacePenetration muscle = fe::max_surface_penetration(p, contact_faces, x);
+    const fe::SurfacePenetration muscle = fe::max_surface_penetration(p, contact_masters, x);
     if (muscle.depth > rec.max_muscle_penetration_mm) {
       rec.max_muscle_penetration_mm = muscle.depth;
       rec.deepest_muscle_contact = muscle.contact;

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <unordered_map>
-#include <utility>
 
 namespace prestretch::fe {
 
@@ -55,34 +54,31 @@ Eigen::Vector3d closest_point_on_triangle(const Eigen::Vector3d& a, const Eigen:
   return a + v * ab + w * ac;
 }
 
-std::vector<std::array<int, 3>> master_faces(const Mesh& mesh, const SurfaceContact& contact,
-                                             const std::vector<char>& skip) {
+MasterSurface master_surface(const Mesh& mesh, const SurfaceContact& contact,
+                             const std::vector<char>& skip) {
   std::vector<char> master_region(mesh.region_names.size(), 0);
   for (const std::string& r : contact.master_regions) master_region[mesh.region(r)] = 1;
+  MasterSurface out;
+  out.nodes.assign(mesh.num_nodes(), 0);
   std::vector<std::array<int, 4>> tets;
   for (int e = 0; e < mesh.num_tets(); ++e)
-    if (master_region[mesh.tet_region[e]]) tets.push_back(mesh.tets[e]);
-  std::vector<std::array<int, 3>> faces;
+    if (master_region[mesh.tet_region[e]]) {
+      tets.push_back(mesh.tets[e]);
+      for (int a : mesh.tets[e]) out.nodes[a] = 1;
+    }
   for (const auto& f : boundary_faces(mesh.nodes, tets))
-    if (!skip[f[0]] && !skip[f[1]] && !skip[f[2]]) faces.push_back(f);
-  return faces;
+    if (!skip[f[0]] && !skip[f[1]] && !skip[f[2]]) out.faces.push_back(f);
+  return out;
 }
 
 SurfaceContactSearch::SurfaceContactSearch(const Mesh& mesh, const SurfaceContact& contact,
                                            const Eigen::Matrix3Xd& x, const std::vector<char>& skip)
-    : SurfaceContactSearch(mesh, contact, master_faces(mesh, contact, skip), x, skip) {}
+    : SurfaceContactSearch(mesh, contact, master_surface(mesh, contact, skip), x, skip) {}
 
 SurfaceContactSearch::SurfaceContactSearch(const Mesh& mesh, const SurfaceContact& contact,
-                                           std::vector<std::array<int, 3>> faces,
-                                           const Eigen::Matrix3Xd& x, const std::vector<char>& skip)
-    : contact_(contact), faces_(std::move(faces)) {
-  // The master body's nodes: a body does not contact itself.
-  std::vector<char> master_region(mesh.region_names.size(), 0), master_node(mesh.num_nodes(), 0);
-  for (const std::string& r : contact.master_regions) master_region[mesh.region(r)] = 1;
-  for (int e = 0; e < mesh.num_tets(); ++e)
-    if (master_region[mesh.tet_region[e]])
-      for (int a : mesh.tets[e]) master_node[a] = 1;
-
+                                           const MasterSurface& master, const Eigen::Matrix3Xd& x,
+                                           const std::vector<char>& skip)
+    : contact_(contact), faces_(master.faces) {
   // Uniform grid of cell size h over the faces' bounding boxes grown by the search radius.
   const double R = contact.search_radius;
   double h = R;
@@ -113,7 +109,7 @@ SurfaceContactSearch::SurfaceContactSearch(const Mesh& mesh, const SurfaceContac
   candidate_ptr_.push_back(0);
   std::vector<int> found;
   for (int a : nodes) {
-    if (skip[a] || master_node[a]) continue;   // a body does not contact itself
+    if (skip[a] || master.nodes[a]) continue;   // a body does not contact itself
     const Eigen::Vector3d y = x.col(a);
     found.clear();
     const auto range = grid.equal_range(key(cell(y)));
@@ -199,24 +195,25 @@ void SurfaceContactSearch::active_terms(const Eigen::Matrix3Xd& x,
   }
 }
 
-SurfaceContactFaces surface_contact_faces(const Problem& problem) {
-  SurfaceContactFaces out;
+SurfaceContactMasters surface_contact_masters(const Problem& problem) {
+  SurfaceContactMasters out;
   out.carried.assign(problem.mesh.num_nodes(), 0);
   if (problem.hinge)
     for (int a : problem.mesh.node_set(problem.hinge->node_set)) out.carried[a] = 1;
   for (const SurfaceContact& c : problem.surface_contacts)
-    out.faces.push_back(master_faces(problem.mesh, c, out.carried));
+    out.masters.push_back(master_surface(problem.mesh, c, out.carried));
   return out;
 }
 
-SurfacePenetration max_surface_penetration(const Problem& problem, const SurfaceContactFaces& faces,
+SurfacePenetration max_surface_penetration(const Problem& problem,
+                                           const SurfaceContactMasters& masters,
                                            const Eigen::Matrix3Xd& x) {
   SurfacePenetration worst;
   std::vector<SurfaceContactTerm> terms;
   for (std::size_t k = 0; k < problem.surface_contacts.size(); ++k) {
     const SurfaceContact& c = problem.surface_contacts[k];
     terms.clear();
-    SurfaceContactSearch(problem.mesh, c, faces.faces.at(k), x, faces.carried).active_terms(x, terms);
+    SurfaceContactSearch(problem.mesh, c, masters.masters.at(k), x, masters.carried).active_terms(x, terms);
     worst.nodes_in_contact += static_cast<int>(terms.size());
     for (const SurfaceContactTerm& t : terms)
       if (t.depth > worst.depth) {

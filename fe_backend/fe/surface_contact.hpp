@@ -37,6 +37,16 @@ struct SurfaceContactTerm {
   double force_rate = 0.0;           // f'(d), N/mm
 };
 
+// The master body of a contact as the search needs it from the mesh's topology: its outward
+// boundary triangles without a skipped node, and which nodes belong to it (a body does not
+// contact itself).
+struct MasterSurface {
+  std::vector<std::array<int, 3>> faces;
+  std::vector<char> nodes;   // per mesh node
+};
+MasterSurface master_surface(const Mesh& mesh, const SurfaceContact& contact,
+                             const std::vector<char>& skip);
+
 class SurfaceContactSearch {
  public:
   // Outward boundary triangles of the tets of contact.master_regions and the candidate pairs at
@@ -44,10 +54,9 @@ class SurfaceContactSearch {
   // out (the assembler skips nodes carried by the hinge).
   SurfaceContactSearch(const Mesh& mesh, const SurfaceContact& contact, const Eigen::Matrix3Xd& x,
                        const std::vector<char>& skip);
-  // The same with the master triangles given (master_faces(mesh, contact, skip)).
-  SurfaceContactSearch(const Mesh& mesh, const SurfaceContact& contact,
-                       std::vector<std::array<int, 3>> faces, const Eigen::Matrix3Xd& x,
-                       const std::vector<char>& skip);
+  // The same with the master body given (master_surface(mesh, contact, skip)).
+  SurfaceContactSearch(const Mesh& mesh, const SurfaceContact& contact, const MasterSurface& master,
+                       const Eigen::Matrix3Xd& x, const std::vector<char>& skip);
 
   const std::vector<std::array<int, 3>>& faces() const { return faces_; }
   const std::vector<int>& slaves() const { return slaves_; }
@@ -64,17 +73,13 @@ class SurfaceContactSearch {
   std::vector<int> slaves_, candidate_ptr_, candidates_;
 };
 
-// The outward boundary triangles of contact.master_regions without a skipped node.
-std::vector<std::array<int, 3>> master_faces(const Mesh& mesh, const SurfaceContact& contact,
-                                             const std::vector<char>& skip);
-
 // What the penetration check needs of the mesh's topology, found once per problem: the nodes
-// carried by the hinge (they take no part) and the master triangles of each surface contact.
-struct SurfaceContactFaces {
+// carried by the hinge (they take no part) and the master body of each surface contact.
+struct SurfaceContactMasters {
   std::vector<char> carried;
-  std::vector<std::vector<std::array<int, 3>>> faces;   // per Problem::surface_contacts
+  std::vector<MasterSurface> masters;   // per Problem::surface_contacts
 };
-SurfaceContactFaces surface_contact_faces(const Problem& problem);
+SurfaceContactMasters surface_contact_masters(const Problem& problem);
 
 // Deepest surface-contact penetration at positions x (candidates searched at x), the contact's
 // name and the nodes in contact.
@@ -83,7 +88,8 @@ struct SurfacePenetration {
   std::string contact;
   int nodes_in_contact = 0;
 };
-SurfacePenetration max_surface_penetration(const Problem& problem, const SurfaceContactFaces& faces,
+SurfacePenetration max_surface_penetration(const Problem& problem,
+                                           const SurfaceContactMasters& masters,
                                            const Eigen::Matrix3Xd& x);
 
 // Closest point of the triangle (a, b, c) to y, with its barycentric coordinates; *interior is
