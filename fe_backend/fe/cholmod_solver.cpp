@@ -21,7 +21,7 @@
 // With max-active-levels 0 (SerialOpenMP below) libgomp still runs every region as a team of one:
 // it sets the team up, and ends it with a barrier that wakes waiters by a futex system call even
 // when there are none. CHOLMOD's supernodal factorization opens a region per supernode, about
-// 2,400 per factorization on the coarse arm: 1.3 M system calls per design point, 3.3 of its 12 s
+// 2,400 per factorization on the coarse arm: 1.3 M system calls per design point, 2 of its 9 s
 // of factorization (docs/fe.md §3). This definition of libgomp's entry point for `omp parallel`
 // (GCC's ABI, the same since GCC 4.9) takes precedence over the library's in this program: a
 // region that may not be active runs as a plain call of its body, which is what a team of one
