@@ -10,6 +10,7 @@
 #include "cli/commands.hpp"
 #include "doe/table.hpp"
 #include "fe_backend/fe/assembly.hpp"
+#include "fe_backend/fe/output_fields.hpp"
 #include "fe_backend/fe/problem_file.hpp"
 #include "fe_backend/fe/solver.hpp"
 #include "fe_backend/fe/vtu.hpp"
@@ -23,43 +24,6 @@ struct FeRunArgs {
   std::string out;
   bool quiet = false;
 };
-
-// Point and cell fields of one configuration: displacement; per tet the fibre direction, λ_C, λ_s,
-// passive and active fibre stress S^ff, Green strain E (Voigt 11 22 33 12 23 13), J, region.
-fe::VtuData fields(const fe::Assembler& as, const fe::State& state) {
-  const fe::Mesh& mesh = as.problem().mesh;
-  fe::VtuData d;
-  fe::VtuArray u{"displacement", 3, {}, false};
-  u.values.assign(state.displacement.data(), state.displacement.data() + state.displacement.size());
-  d.point_data.push_back(u);
-  fe::VtuArray fibre{"fibre", 3, {}, false}, lc{"lambda_C", 1, {}, false},
-      ls{"lambda_s", 1, {}, false}, sp{"S_passive", 1, {}, false}, sa{"S_active", 1, {}, false},
-      E{"green_strain", 6, {}, false}, J{"J", 1, {}, false}, region{"region", 1, {}, true};
-  for (int e = 0; e < mesh.num_tets(); ++e) {
-    Eigen::Matrix3d F = Eigen::Matrix3d::Zero();
-    for (int i = 0; i < 4; ++i) {
-      const int a = mesh.tets[e][i];
-      F += (mesh.nodes.col(a) + state.displacement.col(a)) * as.shape_gradients(e).row(i);
-    }
-    const Eigen::Matrix3d C = F.transpose() * F;
-    const int r = mesh.tet_region[e];
-    const fe::FibreLoad load = r < static_cast<int>(state.loads.fibre.size()) ? state.loads.fibre[r]
-                                                                              : fe::FibreLoad{};
-    const fe::FibreState fs = fe::fibre_state(as.tet_material(e), C, as.tet_fibre(e), load);
-    const Eigen::Vector3d a0 = as.tet_fibre(e);
-    fibre.values.insert(fibre.values.end(), {a0.x(), a0.y(), a0.z()});
-    lc.values.push_back(fs.lambda_C);
-    ls.values.push_back(fs.lambda_s);
-    sp.values.push_back(fs.S_passive);
-    sa.values.push_back(fs.S_active);
-    const Eigen::Matrix3d G = 0.5 * (C - Eigen::Matrix3d::Identity());
-    E.values.insert(E.values.end(), {G(0, 0), G(1, 1), G(2, 2), G(0, 1), G(1, 2), G(0, 2)});
-    J.values.push_back(F.determinant());
-    region.values.push_back(r);
-  }
-  for (auto* a : {&fibre, &lc, &ls, &sp, &sa, &E, &J, &region}) d.cell_data.push_back(std::move(*a));
-  return d;
-}
 
 void run_fe(const FeRunArgs& a) {
   fe::ProblemFile file = fe::read_problem_file(a.problem);
@@ -75,10 +39,10 @@ void run_fe(const FeRunArgs& a) {
     reference.displacement = Eigen::Matrix3Xd::Zero(3, file.problem.mesh.num_nodes());
     reference.loads.fibre.assign(file.problem.mesh.region_names.size(), fe::FibreLoad{});
     series->write(0.0, file.problem.mesh.nodes, file.problem.mesh.tets,
-                  fields(*fields_assembler, reference));
+                  fe::solution_fields(*fields_assembler, reference));
     file.options.after_step = [&](const fe::State& state, int step) {
       series->write(step + 1.0, file.problem.mesh.nodes, file.problem.mesh.tets,
-                    fields(*fields_assembler, state));
+                    fe::solution_fields(*fields_assembler, state));
     };
   }
   const fe::SolveSummary summary = fe::solve(file.problem, file.options);

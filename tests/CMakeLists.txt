@@ -56,6 +56,7 @@ prestretch_cli_test(test_fe_cli test_fe_cli.sh)
 prestretch_test(test_fe_material SOURCES test_fe_material.cpp LIBS prestretch::fe)
 prestretch_test(test_fe_mesh SOURCES test_fe_mesh.cpp LIBS prestretch::fe)
 prestretch_test(test_fe_vtu SOURCES test_fe_vtu.cpp LIBS prestretch::fe)
+prestretch_test(test_fe_output_fields SOURCES test_fe_output_fields.cpp LIBS prestretch::fe)
 prestretch_test(test_fe_homogeneous SOURCES test_fe_homogeneous.cpp LIBS prestretch::fe)
 prestretch_test(test_fe_locking SOURCES test_fe_locking.cpp support/calculix.cpp LIBS prestretch::fe LABELS slow)
 

@@ -14,6 +14,7 @@
 #include "fe_backend/fe/contact.hpp"
 #include "fe_backend/fe/surface_contact.hpp"
 #include "fe_backend/fe/forces.hpp"
+#include "fe_backend/fe/output_fields.hpp"
 #include "fe_backend/fe/vtu.hpp"
 
 namespace prestretch::arm {
@@ -713,31 +714,16 @@ void ArmSimulation::write_vtu(const std::string& directory, double time) {
     impl_->series_dir = directory;
   }
   const fe::Mesh& mesh = impl_->problem.mesh;
-  const fe::State& s = impl_->state;
-  Eigen::Matrix3Xd u = s.initialized ? s.displacement : Eigen::Matrix3Xd::Zero(3, mesh.num_nodes());
-  const Eigen::Matrix3Xd x = mesh.nodes + u;
-  fe::VtuData data;
-  fe::VtuArray disp{"displacement", 3, std::vector<double>(u.data(), u.data() + u.size()), false};
-  data.point_data.push_back(disp);
-  fe::VtuArray fibre{"fibre", 3, {}, false}, lam{"lambda_C", 1, {}, false}, lam_s{"lambda_s", 1, {}, false},
-      act{"activation", 1, {}, false}, region{"region", 1, {}, true};
-  for (int e = 0; e < mesh.num_tets(); ++e) {
-    const auto& t = mesh.tets[e];
-    const auto& dN = impl_->assembler->shape_gradients(e);
-    Eigen::Matrix3d F = Eigen::Matrix3d::Zero();
-    for (int i = 0; i < 4; ++i) F += x.col(t[i]) * dN.row(i);
-    const Eigen::Vector3d a0 = impl_->assembler->tet_fibre(e);
-    const Eigen::Vector3d a = F * a0;
-    const double lc = a.norm();
-    for (int c = 0; c < 3; ++c) fibre.values.push_back(a[c] / lc);
-    lam.values.push_back(lc);
-    const int r = mesh.tet_region[e];
-    const fe::FibreLoad load = r < static_cast<int>(s.loads.fibre.size()) ? s.loads.fibre[r] : fe::FibreLoad{};
-    lam_s.values.push_back(lc + load.prestretch);
-    act.values.push_back(load.activation);
-    region.values.push_back(r);
+  fe::State reference;
+  if (!impl_->state.initialized) {
+    reference.displacement = Eigen::Matrix3Xd::Zero(3, mesh.num_nodes());
+    reference.loads.fibre.assign(mesh.region_names.size(), fe::FibreLoad{});
   }
-  data.cell_data = {fibre, lam, lam_s, act, region};
+  const fe::State& s = impl_->state.initialized ? impl_->state : reference;
+  // Deformed coordinates: docs/render_arm.py turns the forearm bones by the hinge angle it
+  // estimates from them (X = x − displacement).
+  const Eigen::Matrix3Xd x = mesh.nodes + s.displacement;
+  const fe::VtuData data = fe::solution_fields(*impl_->assembler, s);
   impl_->series->write(time, x, mesh.tets, data);
 }
 
