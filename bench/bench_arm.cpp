@@ -1,6 +1,6 @@
 // bench_arm [coarse|medium|fine ...] [--prestretch an=..,...] [--pieces N] [--held] [--reuse]
 //           [--max-hinge-step DEG] [--max-turn DEG] [--pt-decay D] [--crawl N] [--volumes nodal|patch] [--ls5-path]
-//           [--no-predictor] [--no-tables] [--pt-sticky] [--no-line-search-retry] [--search]
+//           [--no-predictor] [--quadratic] [--no-tables] [--pt-sticky] [--no-line-search-retry] [--search]
 //           [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
@@ -17,7 +17,8 @@
 // --volumes nodal|patch: the volume averaging (ProtocolOptions::volume_averaging). --ls5-path:
 // LS-5 along its path from LS-4, not from LS-3's state (ProtocolOptions::ls5_from_ls3).
 // --no-predictor: no tangent predictor for the first increment of a step that changes no
-// activation (SolverOptions::tangent_predictor). --no-tables: no scatter tables
+// activation (SolverOptions::tangent_predictor). --quadratic: the parabola through the last three
+// equilibria as well as the secant (SolverOptions::quadratic_extrapolation). --no-tables: no scatter tables
 // (SolverOptions::scatter_tables). --pt-sticky: SolverOptions::pseudo_transient_sticky.
 // --no-line-search-retry: no line-search attempt after full Newton fails
 // (SolverOptions::retry_other_strategy = false). --search: free-hinge steps by the angle search
@@ -43,6 +44,7 @@ int main(int argc, char** argv) {
   bool verbose = false, free_ramp = true, reuse = false;
   bool ls5_from_ls3 = arm::ProtocolOptions{}.ls5_from_ls3;
   bool predictor = arm::ProtocolOptions{}.solver.tangent_predictor;
+  bool quadratic = arm::ProtocolOptions{}.solver.quadratic_extrapolation;
   bool tables = arm::ProtocolOptions{}.solver.scatter_tables;
   bool sticky = arm::ProtocolOptions{}.solver.pseudo_transient_sticky;
   bool line_search_retry = arm::ProtocolOptions{}.solver.retry_other_strategy, search_only = false;
@@ -60,6 +62,7 @@ int main(int argc, char** argv) {
     else if (a == "--held") free_ramp = false;
     else if (a == "--ls5-path") ls5_from_ls3 = false;
     else if (a == "--no-predictor") predictor = false;
+    else if (a == "--quadratic") quadratic = true;
     else if (a == "--no-tables") tables = false;
     else if (a == "--pt-sticky") sticky = true;
     else if (a == "--no-line-search-retry") line_search_retry = false;
@@ -100,6 +103,7 @@ int main(int argc, char** argv) {
       po.volume_averaging = averaging;
       po.ls5_from_ls3 = ls5_from_ls3;
       po.solver.tangent_predictor = predictor;
+      po.solver.quadratic_extrapolation = quadratic;
       po.solver.scatter_tables = tables;
       po.solver.pseudo_transient_sticky = sticky;
       po.solver.retry_other_strategy = line_search_retry;

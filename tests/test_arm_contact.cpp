@@ -233,7 +233,10 @@ TEST(Contact, SpringOnAHingeMatchesClosedFormEquilibrium) {
   s.increments = 4;
   p.steps.push_back(s);
   State state;
-  const SolveSummary summary = solve(p, SolverOptions{}, &state);
+  // The residual test bounds θ's error by tolerance × M / (k D ρ cos θ): 1e-8 would allow 8e-9.
+  SolverOptions options;
+  options.residual_tolerance = 1e-12;
+  const SolveSummary summary = solve(p, options, &state);
   ASSERT_TRUE(summary.converged) << summary.report();
   const double expected = std::asin(M / (k * D * rho));
   EXPECT_NEAR(state.hinge_angle, expected, 1e-9);

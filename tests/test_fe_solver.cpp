@@ -819,6 +819,56 @@ TEST(FeSolver, TangentPredictorStartsPrescribedStepsNearTheirEquilibrium) {
   }
 }
 
+TEST(FeSolver, QuadraticExtrapolationStartsTurningIncrementsNearerTheirEquilibrium) {
+  // The hinged bar turned by a prescribed 0.6 rad in 6 equal increments: its free end follows the
+  // rigid body on an arc, which the secant through the last two equilibria misses by O(Δθ²) and
+  // the parabola through the last three by O(Δθ³). From the third increment on, the parabola
+  // starts nearer the equilibrium; the equilibrium is the same.
+  Problem lever = hinged_bar_problem();
+  LoadStep turn;
+  turn.hinge_angle = 0.6;
+  turn.increments = 6;
+  lever.steps = {turn};
+  SolverOptions options;
+  options.residual_tolerance = 1e-11;
+  options.growth_factor = 1.0;
+  options.quadratic_extrapolation = true;
+  State with_state, without_state;
+  const SolveSummary with = solve(lever, options, &with_state);
+  options.quadratic_extrapolation = false;
+  const SolveSummary without = solve(lever, options, &without_state);
+  ASSERT_TRUE(with.converged) << with.report();
+  ASSERT_TRUE(without.converged) << without.report();
+  const auto &a = with.steps[0].history, &b = without.steps[0].history;
+  ASSERT_EQ(a.size(), 6u);
+  ASSERT_EQ(b.size(), 6u);
+  for (std::size_t k = 0; k < 2; ++k)   // no parabola yet: the same start
+    EXPECT_EQ(a[k].residual_norms.at(0), b[k].residual_norms.at(0)) << k;
+  for (std::size_t k = 2; k < 6; ++k) {
+    EXPECT_LT(a[k].residual_norms.at(0), 0.5 * b[k].residual_norms.at(0)) << k;
+    std::printf("increment %zu: start |R| %.3g N (secant %.3g N)\n", k + 1, a[k].residual_norms[0],
+                b[k].residual_norms[0]);
+  }
+  EXPECT_LE(with.steps[0].newton_iterations, without.steps[0].newton_iterations);
+  const double u_max = without_state.displacement.cwiseAbs().maxCoeff();
+  EXPECT_LT((with_state.displacement - without_state.displacement).cwiseAbs().maxCoeff(), 1e-8 * u_max);
+}
+
+TEST(FeSolver, QuadraticExtrapolationLeavesActivationStepsAlone) {
+  Problem p = bent_activated_bar();
+  SolverOptions options;
+  options.quadratic_extrapolation = true;
+  State with_state, without_state;
+  const SolveSummary with = solve(p, options, &with_state);
+  options.quadratic_extrapolation = false;
+  const SolveSummary without = solve(p, options, &without_state);
+  ASSERT_TRUE(with.converged) << with.report();
+  ASSERT_EQ(with.steps[0].history.size(), without.steps[0].history.size());
+  for (std::size_t k = 0; k < with.steps[0].history.size(); ++k)
+    EXPECT_EQ(with.steps[0].history[k].residual_norms, without.steps[0].history[k].residual_norms) << k;
+  EXPECT_EQ(with_state.displacement, without_state.displacement);
+}
+
 TEST(FeSolver, TangentPredictorLeavesActivationStepsAlone) {
   // A step that changes an activation starts as without the predictor (SolverOptions): the same
   // iterations in every increment and the same state.

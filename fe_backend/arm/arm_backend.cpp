@@ -43,6 +43,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       else if (key == "no-muscle-contact") o.protocol.muscle_contact = false;
       else if (key == "ls5-path") o.protocol.ls5_from_ls3 = false;
       else if (key == "no-predictor") o.protocol.solver.tangent_predictor = false;
+      else if (key == "quadratic") o.protocol.solver.quadratic_extrapolation = true;
       else o.level = parse_mesh_level(key);   // throws listing coarse|medium|fine
     } else if (key == "mesh") {
       o.mesh_file = value;
@@ -93,7 +94,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       throw std::invalid_argument("arm backend: unknown option '" + item +
                                   "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, pieces=, increments=, contact_k=, "
                                   "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, pt_decay=, crawl=, volumes=nodal|patch, no-contact, no-bands, "
-                                  "no-muscle-contact, ls5-path, no-predictor)");
+                                  "no-muscle-contact, ls5-path, no-predictor, quadratic)");
     }
     if (end >= s.size()) break;
   }

@@ -347,7 +347,7 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     const toml::table& t = r.table(*sn, "[solver]");
     r.check_keys(t, {"residual_tolerance", "absolute_residual_tolerance", "max_newton_iterations",
                      "min_increment", "max_increment", "growth_factor", "cutback_factor",
-                     "line_search", "extrapolate", "tangent_predictor", "verbose", "stagnation_iterations",
+                     "line_search", "extrapolate", "quadratic_extrapolation", "tangent_predictor", "verbose", "stagnation_iterations",
                      "crawl_window", "pseudo_transient", "pseudo_transient_shift",
                      "pseudo_transient_iterations", "pseudo_transient_sticky",
                      "pseudo_transient_decay", "reuse_factorization", "max_hinge_step_deg",
@@ -369,6 +369,8 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     o.line_search = r.boolean(t, "line_search", o.line_search, "[solver]");
     o.extrapolate = r.boolean(t, "extrapolate", o.extrapolate, "[solver]");
     o.tangent_predictor = r.boolean(t, "tangent_predictor", o.tangent_predictor, "[solver]");
+    o.quadratic_extrapolation =
+        r.boolean(t, "quadratic_extrapolation", o.quadratic_extrapolation, "[solver]");
     o.verbose = r.boolean(t, "verbose", o.verbose, "[solver]");
     o.stagnation_iterations = r.integer(t, "stagnation_iterations", o.stagnation_iterations, "[solver]");
     if (o.stagnation_iterations < 0)

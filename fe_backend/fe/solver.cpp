@@ -630,6 +630,9 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
     Eigen::VectorXd z_previous;   // configuration before the last converged increment
     bool have_previous = false;
     double previous_increment = 0.0;
+    Eigen::VectorXd z_previous2;  // and before the one before (quadratic_extrapolation)
+    bool have_previous2 = false;
+    double previous_increment2 = 0.0;
     double increment = std::min(1.0 / step.increments, options.max_increment);
     bool pseudo_transient_first = false;
     out.converged = true;
@@ -667,6 +670,22 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
         Eigen::VectorXd R_guess;
         const auto t0 = Clock::now();
         if (assembler.residual(guess, loads, R_guess)) z = guess;   // else: not extrapolated
+        // Through the last three equilibria (Lagrange in the load fraction), kept where its
+        // residual is the smaller: nodes that turn with a rigid body move on arcs, which the
+        // secant misses by r Δθ², the parabola by r Δθ³ (SolverOptions::quadratic_extrapolation).
+        if (options.quadratic_extrapolation && !activation_changes && have_previous2 && previous_increment2 > 0.0 &&
+            z == guess) {
+          const double s0 = fraction, s1 = fraction - previous_increment, s2 = s1 - previous_increment2;
+          const double l0 = (next - s1) * (next - s2) / ((s0 - s1) * (s0 - s2));
+          const double l1 = (next - s0) * (next - s2) / ((s1 - s0) * (s1 - s2));
+          const double l2 = (next - s0) * (next - s1) / ((s2 - s0) * (s2 - s1));
+          Eigen::VectorXd parabola = l0 * z_last + l1 * z_previous + l2 * z_previous2, R_parabola;
+          if (assembler.theta_equation() >= 0 && loads.hinge_mode == HingeMode::angle)
+            parabola[assembler.theta_equation()] = loads.hinge_angle;
+          if (assembler.residual(parabola, loads, R_parabola) &&
+              R_parabola.cwiseAbs().maxCoeff() < R_guess.cwiseAbs().maxCoeff())
+            z = parabola;
+        }
         ctx.assembly_seconds += seconds_since(t0);
       }
       IncrementRecord record;   // the successful attempt, or the last failed one
@@ -734,6 +753,11 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
       out.history.push_back(record);
       if (ok) {
         const double turn = assembler.theta_equation() >= 0 ? assembler.theta(z) - state.hinge_angle : 0.0;
+        if (have_previous) {
+          z_previous2 = z_previous;
+          previous_increment2 = previous_increment;
+          have_previous2 = true;
+        }
         z_previous = z_last;
         have_previous = true;
         previous_increment = next - fraction;

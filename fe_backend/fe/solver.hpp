@@ -47,6 +47,12 @@ struct SolverOptions {
   // Predict each increment by linear extrapolation of the last two converged increments of the
   // step (the secant predictor), instead of starting from the last converged configuration.
   bool extrapolate = true;
+  // From the third increment of a step that changes no activation, also try the parabola through
+  // the last three equilibria and start from whichever of the two predictions has the smaller
+  // residual. Off by default: on the coarse arm it cuts LS-3's iterations by 30 %, but the
+  // activation steps that follow start from a slightly different equilibrium and their
+  // iteration counts change by factors of up to 2 either way (docs/arm.md, "Known problems").
+  bool quadratic_extrapolation = false;
   // Predict the first increment of each step (where there is no secant yet) from the tangent at
   // the last equilibrium: K Δz = −(∂R/∂s) Δs, with prescribed displacements and a prescribed
   // hinge angle moved and θ otherwise held (tangent_prediction in solver.cpp). Without it the
