@@ -854,13 +854,16 @@ TEST(FeSolver, QuadraticExtrapolationStartsTurningIncrementsNearerTheirEquilibri
   EXPECT_LT((with_state.displacement - without_state.displacement).cwiseAbs().maxCoeff(), 1e-8 * u_max);
 }
 
-TEST(FeSolver, QuadraticExtrapolationLeavesActivationStepsAlone) {
+// A step that changes an activation starts as without the predictor that `option` switches
+// (SolverOptions: the tangent predictor and the parabola leave such steps alone): the same
+// iterations in every increment and the same state.
+void expect_activation_step_unchanged_by(bool SolverOptions::*option) {
   Problem p = bent_activated_bar();
   SolverOptions options;
-  options.quadratic_extrapolation = true;
+  options.*option = true;
   State with_state, without_state;
   const SolveSummary with = solve(p, options, &with_state);
-  options.quadratic_extrapolation = false;
+  options.*option = false;
   const SolveSummary without = solve(p, options, &without_state);
   ASSERT_TRUE(with.converged) << with.report();
   ASSERT_EQ(with.steps[0].history.size(), without.steps[0].history.size());
@@ -869,20 +872,12 @@ TEST(FeSolver, QuadraticExtrapolationLeavesActivationStepsAlone) {
   EXPECT_EQ(with_state.displacement, without_state.displacement);
 }
 
+TEST(FeSolver, QuadraticExtrapolationLeavesActivationStepsAlone) {
+  expect_activation_step_unchanged_by(&SolverOptions::quadratic_extrapolation);
+}
+
 TEST(FeSolver, TangentPredictorLeavesActivationStepsAlone) {
-  // A step that changes an activation starts as without the predictor (SolverOptions): the same
-  // iterations in every increment and the same state.
-  Problem p = bent_activated_bar();
-  SolverOptions options;
-  State with_state, without_state;
-  const SolveSummary with = solve(p, options, &with_state);
-  options.tangent_predictor = false;
-  const SolveSummary without = solve(p, options, &without_state);
-  ASSERT_TRUE(with.converged) << with.report();
-  ASSERT_EQ(with.steps[0].history.size(), without.steps[0].history.size());
-  for (std::size_t k = 0; k < with.steps[0].history.size(); ++k)
-    EXPECT_EQ(with.steps[0].history[k].residual_norms, without.steps[0].history[k].residual_norms) << k;
-  EXPECT_EQ(with_state.displacement, without_state.displacement);
+  expect_activation_step_unchanged_by(&SolverOptions::tangent_predictor);
 }
 
 TEST(FeSolver, FailedIncrementNamesItsLargestResidual) {
