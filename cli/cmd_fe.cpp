@@ -35,9 +35,7 @@ void run_fe(const FeRunArgs& a) {
     series = std::make_unique<fe::VtuSeries>(a.vtu, "step");
     fields_assembler = std::make_unique<fe::Assembler>(file.problem);
     // Step 0: the reference configuration.
-    fe::State reference;
-    reference.displacement = Eigen::Matrix3Xd::Zero(3, file.problem.mesh.num_nodes());
-    reference.loads.fibre.assign(file.problem.mesh.region_names.size(), fe::FibreLoad{});
+    const fe::State reference = fe::reference_state(file.problem.mesh);
     series->write(0.0, file.problem.mesh.nodes, file.problem.mesh.tets,
                   fe::solution_fields(*fields_assembler, reference));
     file.options.after_step = [&](const fe::State& state, int step) {

@@ -714,11 +714,7 @@ void ArmSimulation::write_vtu(const std::string& directory, double time) {
     impl_->series_dir = directory;
   }
   const fe::Mesh& mesh = impl_->problem.mesh;
-  fe::State reference;
-  if (!impl_->state.initialized) {
-    reference.displacement = Eigen::Matrix3Xd::Zero(3, mesh.num_nodes());
-    reference.loads.fibre.assign(mesh.region_names.size(), fe::FibreLoad{});
-  }
+  const fe::State reference = impl_->state.initialized ? fe::State{} : fe::reference_state(mesh);
   const fe::State& s = impl_->state.initialized ? impl_->state : reference;
   // Deformed coordinates: docs/render_arm.py turns the forearm bones by the hinge angle it
   // estimates from them (X = x − displacement).

@@ -50,4 +50,10 @@ VtuData solution_fields(const Assembler& assembler, const State& state) {
   return d;
 }
 
+State reference_state(const Mesh& mesh) {
+  State s;
+  s.displacement = Eigen::Matrix3Xd::Zero(3, mesh.num_nodes());
+  return s;
+}
+
 }  // namespace prestretch::fe

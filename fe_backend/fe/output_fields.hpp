@@ -14,4 +14,7 @@ namespace prestretch::fe {
 // node; regions beyond `state.loads.fibre` count as unloaded.
 VtuData solution_fields(const Assembler& assembler, const State& state);
 
+// The unloaded reference configuration (zero displacement, no fibre loads): step 0 of a series.
+State reference_state(const Mesh& mesh);
+
 }  // namespace prestretch::fe

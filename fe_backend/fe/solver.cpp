@@ -669,12 +669,13 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
           guess[assembler.theta_equation()] = loads.hinge_angle;
         Eigen::VectorXd R_guess;
         const auto t0 = Clock::now();
-        if (assembler.residual(guess, loads, R_guess)) z = guess;   // else: not extrapolated
+        const bool secant = assembler.residual(guess, loads, R_guess);   // else: not extrapolated
+        if (secant) z = guess;
         // Through the last three equilibria (Lagrange in the load fraction), kept where its
         // residual is the smaller: nodes that turn with a rigid body move on arcs, which the
         // secant misses by r Δθ², the parabola by r Δθ³ (SolverOptions::quadratic_extrapolation).
         if (options.quadratic_extrapolation && !activation_changes && have_previous2 && previous_increment2 > 0.0 &&
-            z == guess) {
+            secant) {
           const double s0 = fraction, s1 = fraction - previous_increment, s2 = s1 - previous_increment2;
           const double l0 = (next - s1) * (next - s2) / ((s0 - s1) * (s0 - s2));
           const double l1 = (next - s0) * (next - s2) / ((s1 - s0) * (s1 - s2));
