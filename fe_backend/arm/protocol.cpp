@@ -77,6 +77,11 @@ fe::SolverOptions arm_solver_options() {
   // 3,491 → 3,174 and 72 → 56 cut-backs in all, every point converged; at the paper's optimum
   // 834 → 515 (docs/arm.md). 1.5° was the only budget measured over the sample.
   o.max_turn_per_increment = 1.5 * M_PI / 180.0;
+  // A crawling pseudo-transient solve is given up after 4 falling iterations instead of the FE
+  // core's 10. Over the 16-point robustness sample: 12,928 → 12,622 Newton iterations, r the same
+  // to 4 digits at every point and no point slower (6: 12,708); medium at the paper's optimum
+  // 1,568 → 1,389 (docs/arm.md).
+  o.crawl_window = 4;
   // One thread per design point: a study runs as many design points at once as there are cores.
   o.assembly_threads = 1;
   return o;
