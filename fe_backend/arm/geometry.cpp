@@ -40,11 +40,11 @@ std::vector<Eigen::Vector3d> catmull_rom(const std::vector<Eigen::Vector3d>& p, 
   return out;
 }
 
-// Bulge of the section between the tendons: 0 at both tendon ends, 1 at the middle, with a
-// fuller belly than sin² (g = sin(πu)(2 − sin(πu)) has zero slope only at the middle).
-double bulge(double u) {
-  const double s = std::sin(kPi * std::clamp(u, 0.0, 1.0));
-  return s * (2.0 - s);
+// Smooth step from a tendon section (u = 0) to the belly section (u = 1) across a transition
+// zone, with zero slope at both ends.
+double smooth_step(double u) {
+  u = std::clamp(u, 0.0, 1.0);
+  return u * u * (3.0 - 2.0 * u);
 }
 }  // namespace
 
@@ -135,15 +135,19 @@ Eigen::Matrix3d Tube::frame(double s) const {
 }
 
 Section Tube::section(double s) const {
-  const double c1 = cuts_[1], c4 = cuts_[4];
-  if (s <= c1) return spec_.tendon_proximal;
-  if (s >= c4) return spec_.tendon_distal;
-  const double u = (s - c1) / (c4 - c1), g = bulge(u);
-  const Section& p = spec_.tendon_proximal;
-  const Section& d = spec_.tendon_distal;
+  // The belly keeps its section, of area PCSA, from one transition zone to the other; the
+  // sections change only in the transition zones. PCSA is the muscle's volume over its fibre
+  // length, the section its fibres share along their whole length. A belly tapering towards its
+  // ends put the same force through about half that section there: the brachialis' distal eighth
+  // was pulled past the plateau of the force-length curve at LS-6 and carried its force
+  // passively (docs/arm_geometry.md).
+  const double c1 = cuts_[1], c2 = cuts_[2], c3 = cuts_[3], c4 = cuts_[4];
   const Section& b = spec_.belly;
-  const double base_w = (1 - u) * p.wide + u * d.wide, base_t = (1 - u) * p.thin + u * d.thin;
-  return {base_w + g * (b.wide - base_w), base_t + g * (b.thin - base_t)};
+  if (s >= c2 && s <= c3) return b;
+  const bool proximal = s < c2;
+  const Section& t = proximal ? spec_.tendon_proximal : spec_.tendon_distal;
+  const double g = smooth_step(proximal ? (s - c1) / (c2 - c1) : (c4 - s) / (c4 - c3));
+  return {t.wide + g * (b.wide - t.wide), t.thin + g * (b.thin - t.thin)};
 }
 
 Eigen::Vector3d Tube::point(double s, double xi, double eta) const {
@@ -224,12 +228,12 @@ ArmGeometry ArmGeometry::standard() {
        {{-16.0, 6.0, 36.0}, {-9.0, -10.0, 37.0}, F(-15.0, -30.0, 32.0)},
        {9.0, 7.1}, {6.0, 3.0}, {6.0, 3.0}, {0.12, 0.12, 0.52, 0.12, 0.12}, 200.0, 0.00675, 0.01161},
       {"biceps", "bi", MuscleRole::flexor,
-       {{14.0, 282.0, -14.0}, {27.0, 215.0, -8.0}, {38.0, 145.0, -4.0}, {44.0, 80.0, 0.0}, {47.0, 32.0, 3.0},
+       {{14.0, 282.0, -14.0}, {27.0, 215.0, -8.0}, {38.0, 145.0, -4.0}, {46.0, 80.0, 0.0}, {47.0, 32.0, 3.0},
         F(11.0, -48.0, 6.0)},
        {16.0, 9.15}, {4.0, 3.0}, {5.0, 3.0}, {0.18, 0.08, 0.44, 0.08, 0.22}, 460.0, 0.00805, 0.03005},
       {"brachialis", "ba", MuscleRole::flexor,
-       {{7.0, 116.0, -2.0}, {16.0, 78.0, -2.0}, {23.0, 38.0, -3.0}, F(8.0, -24.0, -4.0)},
-       {20.0, 11.15}, {9.0, 3.0}, {6.0, 3.0}, {0.06, 0.08, 0.66, 0.08, 0.12}, 700.0, 0.00145, 0.00822},
+       {{10.0, 116.0, -2.0}, {19.0, 78.0, -2.0}, {23.0, 38.0, -3.0}, F(8.0, -24.0, -4.0)},
+       {22.0, 10.13}, {9.0, 3.0}, {6.0, 3.0}, {0.06, 0.08, 0.66, 0.08, 0.12}, 700.0, 0.00145, 0.00822},
       {"brachioradialis", "br", MuscleRole::flexor,
        {{0.0, 65.0, 25.0}, {16.0, 32.0, 28.0},
         F(26.0, -40.0, 27.0), F(20.0, -120.0, 24.0), F(18.0, -236.0, 20.0)},

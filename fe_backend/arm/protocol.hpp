@@ -42,18 +42,23 @@ struct ProtocolOptions {
   // patches converged at 15 points of 16 with more Newton iterations (docs/arm.md).
   fe::VolumeAveraging volume_averaging = fe::VolumeAveraging::nodal;
   Eigen::Vector3d gravity{0.0, -9810.0, 0.0};    // mm/s²: humerus vertical, gravity along −y
-  // Penalty contact with the bone capsules: k_c per node (N/mm). The penetration is f/k_c; the
-  // largest nodal contact force of the coarse arm at LS-4/LS-6 is a few N, so 100 N/mm keeps it
-  // well below the 0.2 mm goal without stiffening Newton (docs/arm.md).
+  // Penalty contact with the bone capsules: k_c per node (N/mm). The penetration is f/k_c. With
+  // the belly section kept to the transition zones (docs/arm_geometry.md) the brachialis wraps
+  // the condyles at full extension with up to about 27 N on one node of the coarse mesh: at the
+  // paper's optimum LS-4 reached 0.25 mm with 100 N/mm, 0.17 mm with 150 and 0.135 mm with 200,
+  // r the same to 3e-4 (docs/arm.md).
   bool contact = true;
-  double contact_stiffness = 100.0;
+  double contact_stiffness = 200.0;
   double contact_smoothing = 0.02;               // mm: rounded onset of the penalty force
   // Muscle–muscle contact (fe/surface_contact.hpp): the free surface nodes of each muscle against
   // the boundary of every other muscle, same k_c. Pairs closer than the search radius where an
   // FE solve starts are its candidates; depths above max_depth (under half the thinnest tendon)
-  // are taken for the far side and ignored.
+  // are taken for the far side and ignored. LS-3 turns the forearm by up to about 45° in one
+  // solve, and the biceps then slides along the brachialis by more than 10 mm: with a 5 or 10 mm
+  // radius brachialis nodes passed 1.2-1.5 mm into the biceps at 6 of the 16 robustness points
+  // (seen only from LS-4 on, whose solve found them again); with 20 mm they stay out (docs/arm.md).
   bool muscle_contact = true;
-  double muscle_contact_search_mm = 5.0;
+  double muscle_contact_search_mm = 20.0;
   double muscle_contact_max_depth_mm = 1.5;
   // The elastic bands: modulus (MPa), thickness and width (mm) of each band; springs from
   // `band_nodes` mid-belly surface nodes of biceps and brachioradialis to the nearest bone.
