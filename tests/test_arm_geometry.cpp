@@ -1,9 +1,8 @@
 // The synthetic elbow geometry, its Laplace fibre fields, read_arm and the model files.
 #include <gtest/gtest.h>
 
-#include <cstdio>
-
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -312,7 +311,7 @@ TEST(ArmGeometry, FibresAreUnitAndFollowTheCentrelineInTheBelly) {
     const arm::Tube tube(g.muscles[k]);
     // Near the centreline the harmonic field runs along it; towards the surface, at the belly's
     // ends, it fans out with the transition zones' flare (the Laplace field is tangent to the
-    // lateral surface; the brachialis' flares widen its section 2.5x within 10 mm), so allow more
+    // lateral surface; the brachialis' semi-axes grow 2.4-3.7x within 10 mm there), so allow more
     // there.
     double sum_inner = 0.0, worst_inner = 0.0, sum = 0.0, worst = 0.0;
     int inner = 0, count = 0;

@@ -44,7 +44,7 @@ struct ProtocolOptions {
   Eigen::Vector3d gravity{0.0, -9810.0, 0.0};    // mm/s²: humerus vertical, gravity along −y
   // Penalty contact with the bone capsules: k_c per node (N/mm). The penetration is f/k_c. With
   // the belly section kept to the transition zones (docs/arm_geometry.md) the brachialis wraps
-  // the condyles at full extension with up to about 27 N on one node of the coarse mesh: at the
+  // the condyles at full extension with about 25 N on one node of the coarse mesh: at the
   // paper's optimum LS-4 reached 0.25 mm with 100 N/mm, 0.17 mm with 150 and 0.135 mm with 200,
   // r the same to 3e-4 (docs/arm.md).
   bool contact = true;
