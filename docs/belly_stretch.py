@@ -1,10 +1,10 @@
 #!/usr/bin/python3
 """Fibre stretch along each muscle belly of the elbow model at one load step (Debian python3-vtk9).
 
-Input: the VTU series written by `prestretch arm run --vtu DIR` (arm.pvd listing arm_NNNN.vtu; the
-first file is the reference pose, file k + 1 the end of load step LS-k; cell arrays region,
-lambda_C, lambda_s). Regions are muscle-major, five parts per muscle (tendon, transition, belly,
-transition, tendon, proximal to distal), muscles in the model's order.
+Input: the VTU series written by `prestretch arm run --vtu DIR` (docs/arm_series.py: time 0 the
+reference pose, time k the end of load step LS-k; cell arrays region, lambda_C, lambda_s).
+Regions are muscle-major, five parts per muscle (tendon, transition, belly, transition, tendon,
+proximal to distal), muscles in the model's order.
 
 For each muscle's belly: percentiles of λ_C over its tets (volume-weighted), then a profile from
 proximal to distal in 8 slices of equal tet count along the belly's principal axis in the
@@ -16,46 +16,25 @@ Usage:
   /usr/bin/python3 docs/belly_stretch.py --vtu VTUDIR --step 6
 """
 import argparse
-import os
 import sys
-import xml.etree.ElementTree as ET
 
 import numpy as np
 import vtk
 from vtk.util.numpy_support import vtk_to_numpy
 
+from arm_series import read_vtu, step_file
+
+TOOL = "belly_stretch"
 MUSCLES = ["anconeus", "biceps", "brachialis", "brachioradialis", "triceps"]
 BELLY = 2                      # part index of the belly
 PAST_PLATEAU = 1.3 * 1.16      # λ_opt (1 + ΔW_dsc), DESIGN.md / paper Table 2
 
 
-def read_vtu(path):
-    reader = vtk.vtkXMLUnstructuredGridReader()
-    reader.SetFileName(path)
-    reader.Update()
-    grid = reader.GetOutput()
-    if grid.GetNumberOfCells() == 0:
-        sys.exit(f"belly_stretch: {path}: no cells")
-    return grid
-
-
 def cell_array(grid, name, path):
     array = grid.GetCellData().GetArray(name)
     if array is None:
-        sys.exit(f"belly_stretch: {path}: no cell array '{name}'")
+        sys.exit(f"{TOOL}: {path}: no cell array '{name}'")
     return vtk_to_numpy(array)
-
-
-def series(vtu_dir):
-    pvd = os.path.join(vtu_dir, "arm.pvd")
-    try:
-        root = ET.parse(pvd).getroot()
-    except (OSError, ET.ParseError) as error:
-        sys.exit(f"belly_stretch: {pvd}: {error}")
-    files = [d.get("file") for d in root.iter("DataSet")]
-    if not files:
-        sys.exit(f"belly_stretch: {pvd}: no DataSet entries")
-    return [os.path.join(vtu_dir, f) for f in files]
 
 
 def weighted_percentiles(values, weights, qs):
@@ -70,14 +49,12 @@ def main():
     parser.add_argument("--vtu", required=True, help="directory of a `prestretch arm run --vtu` series")
     parser.add_argument("--step", type=int, default=6, help="load step k of LS-k (default 6)")
     args = parser.parse_args()
-    files = series(args.vtu)
-    if not 0 <= args.step < len(files):
-        sys.exit(f"belly_stretch: --step {args.step}: the series has steps 0 ... {len(files) - 1}")
-    reference = read_vtu(files[0])
-    state_path = files[args.step]
-    state = read_vtu(state_path)
+    reference_path = step_file(args.vtu, 0, TOOL)
+    state_path = step_file(args.vtu, args.step, TOOL)
+    reference = read_vtu(reference_path, TOOL)
+    state = read_vtu(state_path, TOOL)
     if state.GetNumberOfCells() != reference.GetNumberOfCells():
-        sys.exit(f"belly_stretch: {state_path} and {files[0]} have different cells")
+        sys.exit(f"{TOOL}: {state_path} and {reference_path} have different cells")
 
     centres = vtk.vtkCellCenters()
     centres.SetInputData(reference)
@@ -95,7 +72,7 @@ def main():
     for m, name in enumerate(MUSCLES):
         tets = np.flatnonzero(region == 5 * m + BELLY)
         if len(tets) == 0:
-            sys.exit(f"belly_stretch: {state_path}: no tets in the {name} belly (region {5 * m + BELLY})")
+            sys.exit(f"{TOOL}: {state_path}: no tets in the {name} belly (region {5 * m + BELLY})")
         w = volume[tets]
         p5, p50, p95 = weighted_percentiles(lambda_C[tets], w, (5, 50, 95))
         past = float(w[lambda_s[tets] > PAST_PLATEAU].sum() / w.sum())

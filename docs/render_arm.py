@@ -20,24 +20,15 @@ import json
 import math
 import os
 import sys
-import xml.etree.ElementTree as ET
 
 import vtk
 from vtk.util.numpy_support import vtk_to_numpy
 import numpy as np
 
+from arm_series import read_vtu, step_file
+
 STEP_NAMES = {0: "reference pose", 1: "LS-1 pre-stretch", 2: "LS-2 elbow moment", 3: "LS-3 gravity",
               4: "LS-4 extensors active", 5: "LS-5 extensors off", 6: "LS-6 flexors active"}
-
-
-def read_vtu(path):
-    reader = vtk.vtkXMLUnstructuredGridReader()
-    reader.SetFileName(path)
-    reader.Update()
-    grid = reader.GetOutput()
-    if grid.GetNumberOfCells() == 0:
-        sys.exit(f"render_arm: {path}: no cells")
-    return grid
 
 
 def hinge_angle(grid, model):
@@ -125,14 +116,7 @@ def main():
 
     with open(os.path.join(args.model, "arm_model.json")) as f:
         model = json.load(f)
-    pvd = os.path.join(args.vtu, "arm.pvd")
-    if not os.path.exists(pvd):
-        sys.exit(f"render_arm: {pvd} does not exist")
-    files = {float(d.get("timestep")): d.get("file") for d in ET.parse(pvd).getroot().iter("DataSet")}
-    if float(args.step) not in files:
-        sys.exit(f"render_arm: {pvd} has no time {args.step} (has {sorted(files)})")
-    vtu_path = os.path.join(args.vtu, files[float(args.step)])
-    grid = read_vtu(vtu_path)
+    grid = read_vtu(step_file(args.vtu, args.step, "render_arm"), "render_arm")
     theta = hinge_angle(grid, model)
     elbow = model["theta_ini_deg"] + math.degrees(theta)
     tissue_array(grid)
