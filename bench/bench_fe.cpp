@@ -9,6 +9,10 @@
 //                             (SolverOptions::reuse_factorization)
 //   bench_fe --no-predictor ...  no tangent predictor (SolverOptions::tangent_predictor; the
 //                             activation ramp does not use it, the pre-stretch increment does)
+//   bench_fe --no-secant ...  each increment from the last equilibrium (SolverOptions::extrapolate)
+//   bench_fe --no-retry-from-last ...  a failed Newton attempt from the secant prediction is not
+//                             repeated from the last equilibrium
+//                             (SolverOptions::retry_from_last_equilibrium)
 //   bench_fe --no-tables ...  every tangent entry searched in its column, no scatter tables
 //                             (SolverOptions::scatter_tables; the same tangent bit for bit)
 //   bench_fe --pt-decay D ... the pseudo-transient shift's decay per iteration
@@ -22,12 +26,15 @@
 //   bench_fe --shifted-after N ...  after an indefinite tangent, factor N more shifted without a
 //                             plain attempt (SolverOptions::shifted_after_indefinite)
 //   bench_fe --threads N ...  assembly threads (SolverOptions::assembly_threads; 0: one per core)
+//   bench_fe --profile fusiform|kept-belly ...  the spindle's section (SpindleProfile; default
+//                             kept-belly)
 //   BENCH_FE_VERBOSE=1 bench_fe ...   also one line per increment on stderr
-// Isometric (both ends held): the wide belly pulls its narrow ends onto the descending limb of the
-// active force–length curve (λ_s up to 1.55 at 25k tets), where the fibre law loses stability
-// (docs/fe.md §8); the ends then snap, in a mesh-dependent way. Isotonic (insertion free): the
-// belly shortens by about 13% (λ_s 0.93–0.97, the ascending limb), under active compression of
-// the matrix.
+// The default spindle's belly keeps its section between the transition zones, as the elbow
+// model's muscles do. With the fusiform profile, isometric (both ends held): the wide belly pulls
+// its narrow ends onto the descending limb of the active force–length curve (λ_s up to 1.55 at
+// 25k tets), where the fibre law loses stability (docs/fe.md §8); the ends then snap, in a
+// mesh-dependent way. Isotonic (insertion free): the belly shortens by about 13% (λ_s 0.93–0.97,
+// the ascending limb), under active compression of the matrix.
 #include <sys/resource.h>
 
 #include <chrono>
@@ -58,10 +65,11 @@ long peak_rss_kb() {
   return -1;
 }
 
-Problem spindle_problem(double refinement, bool isometric) {
+Problem spindle_problem(double refinement, SpindleProfile profile, bool isometric) {
   Problem p;
   SpindleOptions o;
   o.refinement = refinement;
+  o.profile = profile;
   p.mesh = spindle_mesh(o);
   for (const std::string& name : p.mesh.region_names) {
     RegionSetup r;
@@ -96,6 +104,9 @@ int main(int argc, char** argv) {
   bool isometric = true, reuse = false;
   bool predictor = SolverOptions{}.tangent_predictor, tables = SolverOptions{}.scatter_tables;
   VolumeAveraging averaging = Problem{}.volume_averaging;
+  SpindleProfile profile = SpindleProfile::kept_belly;
+  bool secant = SolverOptions{}.extrapolate;
+  bool retry_from_last = SolverOptions{}.retry_from_last_equilibrium;
   double pt_decay = SolverOptions{}.pseudo_transient_decay;
   int crawl_window = SolverOptions{}.crawl_window;
   double forcing_max = SolverOptions{}.forcing_max;
@@ -114,8 +125,25 @@ int main(int argc, char** argv) {
       predictor = false;
       continue;
     }
+    if (std::string(argv[i]) == "--no-secant") {
+      secant = false;
+      continue;
+    }
+    if (std::string(argv[i]) == "--no-retry-from-last") {
+      retry_from_last = false;
+      continue;
+    }
     if (std::string(argv[i]) == "--no-tables") {
       tables = false;
+      continue;
+    }
+    if (std::string(argv[i]) == "--profile" && i + 1 < argc) {
+      const auto named = parse_spindle_profile(argv[++i]);
+      if (!named) {
+        std::fprintf(stderr, "bench_fe: --profile takes fusiform or kept-belly, not '%s'\n", argv[i]);
+        return 2;
+      }
+      profile = *named;
       continue;
     }
     if (std::string(argv[i]) == "--volumes" && i + 1 < argc) {
@@ -149,15 +177,15 @@ int main(int argc, char** argv) {
     }
     const double n = std::atof(argv[i]);
     if (!(n >= 100)) {
-      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic, --reuse, --no-predictor, --no-tables, "
-                   "--volumes V, --pt-decay D, --crawl N, --forcing F, --shifted-after N or --threads N\n",
+      std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic, --reuse, --no-predictor, --no-secant, --no-retry-from-last, --no-tables, "
+                   "--profile P, --volumes V, --pt-decay D, --crawl N, --forcing F, --shifted-after N or --threads N\n",
                    argv[i]);
       return 2;
     }
     targets.push_back(n);
   }
   if (targets.empty()) targets = {5000, 50000, 200000};
-  std::printf("spindle, %s, %s volumes%s\n",
+  std::printf("spindle (%s), %s, %s volumes%s\n", to_string(profile),
               isometric ? "isometric (both ends held)" : "isotonic (insertion free)",
               to_string(averaging), reuse ? ", factorizations reused" : "");
   std::printf("%9s %7s %8s %10s %6s %6s %8s %9s %9s %9s %6s %8s %8s\n", "tets", "nodes", "eqs",
@@ -166,10 +194,23 @@ int main(int argc, char** argv) {
   for (double target : targets) {
     // The generator gives about 5k tets at refinement 1, growing like refinement³.
     double refinement = std::cbrt(target / 5000.0);
-    Problem p = spindle_problem(refinement, isometric);
+    Problem p = spindle_problem(refinement, profile, isometric);
     for (int k = 0; k < 3; ++k) {   // calibrate to the target count
       refinement *= std::cbrt(target / p.mesh.num_tets());
-      p = spindle_problem(refinement, isometric);
+      p = spindle_problem(refinement, profile, isometric);
+    }
+    // The section has 3·refinement rings, a whole number: of the neighbouring ring counts, take
+    // the one whose tet count is nearest the target (by ratio).
+    const long rings = std::lround(3.0 * refinement);
+    double best = std::abs(std::log(p.mesh.num_tets() / target));
+    for (const long m : {rings - 1, rings + 1}) {
+      if (m < 1) continue;
+      Problem q = spindle_problem(m / 3.0, profile, isometric);
+      const double miss = std::abs(std::log(q.mesh.num_tets() / target));
+      if (miss < best) {
+        best = miss;
+        p = std::move(q);
+      }
     }
     p.volume_averaging = averaging;
     SolverOptions options;
@@ -177,6 +218,8 @@ int main(int argc, char** argv) {
     options.reuse_factorization = reuse;
     options.tangent_predictor = predictor;
     options.scatter_tables = tables;
+    options.extrapolate = secant;
+    options.retry_from_last_equilibrium = retry_from_last;
     options.pseudo_transient_decay = pt_decay;
     options.crawl_window = crawl_window;
     options.forcing_max = forcing_max;

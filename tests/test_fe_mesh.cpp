@@ -192,6 +192,56 @@ TEST(FeMesh, SpindleHasRegionsSetsAndScales) {
   EXPECT_LT(m2.num_tets(), 10 * m.num_tets());
 }
 
+// The kept-belly profile: the belly is a prism of the belly section from one transition zone to
+// the other, and each transition zone rises from the tendon radius to it by 3t² − 2t³.
+TEST(FeMesh, KeptBellySpindleKeepsTheBellySectionBetweenTheTransitionZones) {
+  fe::SpindleOptions o;
+  o.profile = fe::SpindleProfile::kept_belly;
+  const double L = o.length, z1 = o.tendon_fraction * L, z2 = z1 + o.transition_fraction * L;
+  EXPECT_DOUBLE_EQ(fe::spindle_radius(o, 0.5 * z1), o.tendon_radius);
+  EXPECT_NEAR(fe::spindle_radius(o, z1 + 1e-12), o.tendon_radius, 1e-9);
+  EXPECT_DOUBLE_EQ(fe::spindle_radius(o, 0.5 * (z1 + z2)), 0.5 * (o.tendon_radius + o.belly_radius));
+  EXPECT_DOUBLE_EQ(fe::spindle_radius(o, z1 + 0.25 * (z2 - z1)),
+                   o.tendon_radius + (o.belly_radius - o.tendon_radius) * 0.15625);   // 3/16 − 2/64
+  EXPECT_NEAR(fe::spindle_radius(o, z2 - 1e-12), o.belly_radius, 1e-9);
+  EXPECT_DOUBLE_EQ(fe::spindle_radius(o, 0.5 * L), o.belly_radius);
+  EXPECT_DOUBLE_EQ(fe::spindle_radius(o, L - z1 - 0.25 * (z2 - z1)), fe::spindle_radius(o, z1 + 0.25 * (z2 - z1)));
+  fe::SpindleOptions fusiform = o;
+  fusiform.profile = fe::SpindleProfile::fusiform;
+  EXPECT_LT(fe::spindle_radius(fusiform, z2), 0.5 * o.belly_radius);   // the narrow belly end it replaces
+
+  const fe::Mesh m = fe::spindle_mesh(o);
+  EXPECT_NO_THROW(fe::check_mesh(m));
+  EXPECT_EQ(euler_characteristic(m), 1);
+  for (const auto& [f, n] : face_use(m)) ASSERT_LE(n, 2);
+  const int sides = 18;   // 6M-gon, M = 3 rings at refinement 1
+  const double factor = 0.5 * sides * std::sin(2 * M_PI / sides);
+  std::vector<double> region_volume(5, 0.0);
+  for (int e = 0; e < m.num_tets(); ++e) region_volume[m.tet_region[e]] += fe::tet_volume(m.nodes, m.tets[e]);
+  const double belly_length = L - 2 * z2;
+  EXPECT_NEAR(region_volume[2], factor * o.belly_radius * o.belly_radius * belly_length, 1e-9 * region_volume[2]);
+  EXPECT_NEAR(region_volume[0], factor * o.tendon_radius * o.tendon_radius * z1, 1e-9);
+  EXPECT_NEAR(region_volume[3], region_volume[1], 1e-9 * region_volume[1]);
+  // Each layer's outer ring lies on the profile; the flares are split into layers.
+  std::map<double, double> layer_radius;   // z -> outer radius
+  for (int i = 0; i < m.num_nodes(); ++i) {
+    double& r = layer_radius[m.nodes(2, i)];
+    r = std::max(r, m.nodes.col(i).head<2>().norm());
+  }
+  int inside_transition = 0;
+  for (const auto& [z, r] : layer_radius) {
+    EXPECT_NEAR(r, fe::spindle_radius(o, z), 1e-12) << "z = " << z;
+    if (z > z1 && z < z2) ++inside_transition;
+  }
+  EXPECT_GE(inside_transition, 1);   // two layers or more across each flare at refinement 1
+  EXPECT_GT(region_volume[1], factor * o.tendon_radius * o.tendon_radius * (z2 - z1));
+  EXPECT_LT(region_volume[1], factor * o.belly_radius * o.belly_radius * (z2 - z1));
+  EXPECT_EQ(fe::parse_spindle_profile("kept-belly"), fe::SpindleProfile::kept_belly);
+  EXPECT_EQ(fe::parse_spindle_profile("fusiform"), fe::SpindleProfile::fusiform);
+  EXPECT_FALSE(fe::parse_spindle_profile("round"));
+  EXPECT_STREQ(fe::to_string(fe::SpindleProfile::kept_belly), "kept-belly");
+}
+
 // Volume patches (the groups of patch averaging): a partition of the tets into face-connected
 // pieces of one region each, numbered by their lowest tet, between half and about one and a
 // half times the target size, the same on every call. The generator meshes number their tets

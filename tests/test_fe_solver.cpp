@@ -930,3 +930,40 @@ TEST(FeSolver, AbsurdLoadEndsWithFailureReport) {
   EXPECT_FALSE(s.report().empty());
   EXPECT_FALSE(s.to_json()["steps"][0]["converged"].get<bool>());
 }
+
+// The kept-belly spindle's second activation increment: the secant from the first overshoots (the
+// response stiffens as the tendons stretch), and full Newton from it fails within 8 iterations.
+// Retried from the last equilibrium it converges there, in fewer iterations than the line search
+// and the pseudo-transient continuation need without the retry, at the same equilibrium.
+TEST(FeSolver, FailedSecantStartIsRetriedFromTheLastEquilibrium) {
+  Problem p = isometric_spindle(0.7);
+  SpindleOptions mesh_options;
+  mesh_options.refinement = 0.7;
+  mesh_options.profile = SpindleProfile::kept_belly;
+  p.mesh = spindle_mesh(mesh_options);
+  LoadStep pre;
+  pre.fibre["belly"] = FibreLoad{0.1, 0.0};
+  pre.increments = 1;
+  p.steps.insert(p.steps.begin(), pre);
+  SolverOptions options;
+  options.growth_factor = 1.0;
+  options.max_newton_iterations = 8;
+  State retried_state, plain_state;
+  const SolveSummary retried = solve(p, options, &retried_state);
+  options.retry_from_last_equilibrium = false;
+  const SolveSummary plain = solve(p, options, &plain_state);
+  ASSERT_TRUE(retried.converged) << retried.report();
+  ASSERT_TRUE(plain.converged) << plain.report();
+  const StepSummary &r = retried.steps[1], &n = plain.steps[1];
+  ASSERT_EQ(r.history.size(), 10u);
+  ASSERT_EQ(n.history.size(), 10u);
+  EXPECT_EQ(r.history[1].message, "full Newton from the last equilibrium");
+  EXPECT_EQ(n.history[1].message, "pseudo-transient");   // after full Newton and the line search
+  EXPECT_LT(r.history[1].newton_iterations, n.history[1].newton_iterations);
+  EXPECT_LT(r.newton_iterations, n.newton_iterations);
+  const double u_max = plain_state.displacement.cwiseAbs().maxCoeff();
+  EXPECT_LT((retried_state.displacement - plain_state.displacement).cwiseAbs().maxCoeff(), 1e-6 * u_max);
+  std::printf("second increment %d against %d Newton iterations, the step %d against %d\n",
+              r.history[1].newton_iterations, n.history[1].newton_iterations, r.newton_iterations,
+              n.newton_iterations);
+}

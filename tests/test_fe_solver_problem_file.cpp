@@ -4,6 +4,7 @@
 
 #include <string>
 
+#include "fe_backend/fe/mesh.hpp"
 #include "fe_backend/fe/problem_file.hpp"
 
 using namespace prestretch::fe;
@@ -167,5 +168,57 @@ TEST(FeProblemFile, OtherBadInput) {
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "[[step]]\nname = \"pull\"\nincrements = 2\ntraction_scale = 1.0\n[step.fibre.solid]\nprestretch = 0.01\n", ""))
                 .find("[[step]]"),
+            std::string::npos);
+}
+
+// The spindle generator with its section profile; a profile it does not know names the line.
+TEST(FeProblemFile, SpindleGeneratorTakesTheSectionProfile) {
+  const std::string spindle = R"([mesh]
+generator = "spindle"
+refinement = 0.6
+profile = "kept-belly"
+
+[[region]]
+name = "tendon_proximal"
+preset = "tendon"
+fibre = [0.0, 0.0, 1.0]
+[[region]]
+name = "transition_proximal"
+preset = "transition"
+fibre = [0.0, 0.0, 1.0]
+[[region]]
+name = "belly"
+preset = "muscle"
+fibre = [0.0, 0.0, 1.0]
+[[region]]
+name = "transition_distal"
+preset = "transition"
+fibre = [0.0, 0.0, 1.0]
+[[region]]
+name = "tendon_distal"
+preset = "tendon"
+fibre = [0.0, 0.0, 1.0]
+
+[[dirichlet]]
+set = "origin"
+
+[[step]]
+name = "prestretch"
+[step.fibre.belly]
+prestretch = 0.1
+)";
+  SpindleOptions o;
+  o.refinement = 0.6;
+  o.profile = SpindleProfile::kept_belly;
+  const Mesh expected = spindle_mesh(o);
+  const ProblemFile f = parse_problem(spindle, "p.toml");
+  EXPECT_EQ(f.problem.mesh.num_tets(), expected.num_tets());
+  ASSERT_EQ(f.problem.mesh.num_nodes(), expected.num_nodes());
+  EXPECT_TRUE(f.problem.mesh.nodes == expected.nodes);
+  o.profile = SpindleProfile::fusiform;
+  EXPECT_EQ(parse_problem(replace(spindle, "profile = \"kept-belly\"\n", ""), "p.toml").problem.mesh.num_tets(),
+            spindle_mesh(o).num_tets());
+  EXPECT_NE(error_of(replace(spindle, "profile = \"kept-belly\"", "profile = \"round\""))
+                .find("p.toml:4: [mesh].profile must be \"fusiform\" or \"kept-belly\", not \"round\""),
             std::string::npos);
 }

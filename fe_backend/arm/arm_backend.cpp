@@ -44,6 +44,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       else if (key == "ls5-path") o.protocol.ls5_from_ls3 = false;
       else if (key == "no-predictor") o.protocol.solver.tangent_predictor = false;
       else if (key == "quadratic") o.protocol.solver.quadratic_extrapolation = true;
+      else if (key == "retry-from-last") o.protocol.solver.retry_from_last_equilibrium = true;
       else o.level = parse_mesh_level(key);   // throws listing coarse|medium|fine
     } else if (key == "mesh") {
       o.mesh_file = value;
@@ -94,7 +95,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       throw std::invalid_argument("arm backend: unknown option '" + item +
                                   "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, pieces=, increments=, contact_k=, "
                                   "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, pt_decay=, crawl=, volumes=nodal|patch, no-contact, no-bands, "
-                                  "no-muscle-contact, ls5-path, no-predictor, quadratic)");
+                                  "no-muscle-contact, ls5-path, no-predictor, quadratic, retry-from-last)");
     }
     if (end >= s.size()) break;
   }

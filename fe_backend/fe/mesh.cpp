@@ -636,6 +636,29 @@ DiscTriangulation unit_disc(int rings) {
   return d;
 }
 
+const char* to_string(SpindleProfile profile) {
+  return profile == SpindleProfile::kept_belly ? "kept-belly" : "fusiform";
+}
+
+std::optional<SpindleProfile> parse_spindle_profile(std::string_view name) {
+  if (name == "fusiform") return SpindleProfile::fusiform;
+  if (name == "kept-belly") return SpindleProfile::kept_belly;
+  return std::nullopt;
+}
+
+double spindle_radius(const SpindleOptions& o, double z) {
+  const double L = o.length, z1 = o.tendon_fraction * L, z2 = (o.tendon_fraction + o.transition_fraction) * L;
+  if (z <= z1 || z >= L - z1) return o.tendon_radius;
+  const double rise = o.belly_radius - o.tendon_radius;
+  if (o.profile == SpindleProfile::kept_belly) {
+    if (z >= z2 && z <= L - z2) return o.belly_radius;
+    const double t = z < z2 ? (z - z1) / (z2 - z1) : (L - z1 - z) / (z2 - z1);
+    return o.tendon_radius + rise * t * t * (3.0 - 2.0 * t);
+  }
+  const double sn = std::sin(M_PI * (z - z1) / (L - 2 * z1));
+  return o.tendon_radius + rise * sn * sn;
+}
+
 Mesh spindle_mesh(const SpindleOptions& o) {
   if (!(o.length > 0 && o.belly_radius > 0 && o.tendon_radius > 0 && o.tendon_radius <= o.belly_radius))
     throw std::invalid_argument("spindle_mesh: need length > 0 and 0 < tendon_radius <= belly_radius");
@@ -653,22 +676,27 @@ Mesh spindle_mesh(const SpindleOptions& o) {
   const double L = o.length;
   const double z1 = o.tendon_fraction * L, z2 = (o.tendon_fraction + o.transition_fraction) * L;
   const double cuts[6] = {0.0, z1, z2, L - z2, L - z1, L};
-  auto radius = [&](double z) {
-    if (z <= z1 || z >= L - z1) return o.tendon_radius;
-    const double s = (z - z1) / (L - 2 * z1);
-    const double sn = std::sin(M_PI * s);
-    return o.tendon_radius + (o.belly_radius - o.tendon_radius) * sn * sn;
-  };
+  auto radius = [&](double z) { return spindle_radius(o, z); };
   std::vector<double> zs{0.0};
   std::vector<int> layer_region;
   for (int seg = 0; seg < 5; ++seg) {
     const double a = cuts[seg], b = cuts[seg + 1];
-    // Cumulative "number of elements" ∫ dz / h(z), h = 2 r / M, by the midpoint rule.
+    // Cumulative "number of elements" ∫ ds / h(z), h = 2 r / M, by the midpoint rule. For the
+    // kept-belly profile s is the arc length of the outline, so that its steep flares (a slope
+    // of up to 2 over the default transition zone) get layers of their own; the fusiform
+    // profile, whose slope stays below 0.32, is spaced along z (its meshes are those measured
+    // in docs/fe.md §8).
     const int samples = 2000;
+    const double dz = (b - a) / samples;
     std::vector<double> cum(samples + 1, 0.0);
     for (int q = 0; q < samples; ++q) {
-      const double z = a + (q + 0.5) * (b - a) / samples;
-      cum[q + 1] = cum[q] + (b - a) / samples / (2.0 * radius(z) / M);
+      const double z = a + (q + 0.5) * dz;
+      double ds = dz;
+      if (o.profile == SpindleProfile::kept_belly) {
+        const double slope = (radius(z + 0.5 * dz) - radius(z - 0.5 * dz)) / dz;
+        ds *= std::sqrt(1.0 + slope * slope);
+      }
+      cum[q + 1] = cum[q] + ds / (2.0 * radius(z) / M);
     }
     const int layers = std::max(1, static_cast<int>(std::lround(cum.back())));
     for (int l = 1; l <= layers; ++l) {

@@ -4,7 +4,9 @@
 #include <array>
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace prestretch::fe {
@@ -67,15 +69,35 @@ DiscTriangulation unit_disc(int rings);
 // alike. Orientation is left to the caller.
 std::array<std::array<int, 4>, 3> prism_tets(const std::array<int, 3>& tri, int layer, int nodes_per_layer);
 
-// A spindle (fusiform muscle) along +z of the given length and belly radius (mm), tapering to
+// How a spindle's section goes from the tendons to the belly.
+enum class SpindleProfile {
+  // A sin² bulge from the tendon radius where the tendons end to belly_radius at mid-length, over
+  // transition zones and belly alike: the belly's ends are narrow, so an isometric contraction
+  // pulls them onto the descending limb of the force–length curve, where they localize
+  // (docs/fe.md §8).
+  fusiform,
+  // The belly keeps belly_radius from one transition zone to the other, and a smooth step
+  // (3t² − 2t³) in each transition zone takes it down to the tendon radius: the profile of the
+  // elbow model's muscles (docs/arm_geometry.md), whose bellies keep their PCSA.
+  kept_belly,
+};
+const char* to_string(SpindleProfile profile);   // "fusiform", "kept-belly"
+// "fusiform" or "kept-belly"; nothing for any other name.
+std::optional<SpindleProfile> parse_spindle_profile(std::string_view name);
+
+// A spindle (muscle-like) along +z of the given length and belly radius (mm), narrowing to the
 // tendon radius at both ends. Regions "tendon_proximal", "transition_proximal", "belly",
 // "transition_distal", "tendon_distal"; node sets "origin" (z = 0 end) and "insertion" (z = length).
-// `refinement` scales the element count (about 5k tets at 1, ~refinement^3 growth).
+// `refinement` scales the element count (about 5k tets at 1 for the fusiform profile,
+// ~refinement^3 growth).
 struct SpindleOptions {
   double length = 100.0, belly_radius = 10.0, tendon_radius = 3.0;
   double tendon_fraction = 0.15, transition_fraction = 0.05;   // of the length, each end
   double refinement = 1.0;
+  SpindleProfile profile = SpindleProfile::fusiform;
 };
+// The section radius (mm) of the spindle at axial position z (mm).
+double spindle_radius(const SpindleOptions& options, double z);
 Mesh spindle_mesh(const SpindleOptions& options);
 
 }  // namespace prestretch::fe

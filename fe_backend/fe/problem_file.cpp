@@ -159,7 +159,7 @@ Mesh read_mesh(const Reader& r, const toml::table& root) {
   }
   if (generator == "spindle") {
     r.check_keys(m, {"generator", "length", "belly_radius", "tendon_radius", "tendon_fraction",
-                     "transition_fraction", "refinement", "volume_averaging"},
+                     "transition_fraction", "refinement", "profile", "volume_averaging"},
                  "[mesh] (spindle)");
     SpindleOptions o;
     o.length = r.number_or(m, "length", o.length, "[mesh]");
@@ -168,6 +168,13 @@ Mesh read_mesh(const Reader& r, const toml::table& root) {
     o.tendon_fraction = r.number_or(m, "tendon_fraction", o.tendon_fraction, "[mesh]");
     o.transition_fraction = r.number_or(m, "transition_fraction", o.transition_fraction, "[mesh]");
     o.refinement = r.number_or(m, "refinement", o.refinement, "[mesh]");
+    if (m.get("profile")) {
+      const std::string v = r.string(m, "profile", "[mesh]");
+      const auto profile = parse_spindle_profile(v);
+      if (!profile)
+        r.fail(m.get("profile"), "[mesh].profile must be \"fusiform\" or \"kept-belly\", not \"" + v + "\"");
+      o.profile = *profile;
+    }
     try {
       return spindle_mesh(o);
     } catch (const std::exception& e) {
@@ -347,7 +354,7 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     const toml::table& t = r.table(*sn, "[solver]");
     r.check_keys(t, {"residual_tolerance", "absolute_residual_tolerance", "max_newton_iterations",
                      "min_increment", "max_increment", "growth_factor", "cutback_factor",
-                     "line_search", "extrapolate", "quadratic_extrapolation", "tangent_predictor", "verbose", "stagnation_iterations",
+                     "line_search", "retry_from_last_equilibrium", "extrapolate", "quadratic_extrapolation", "tangent_predictor", "verbose", "stagnation_iterations",
                      "crawl_window", "pseudo_transient", "pseudo_transient_shift",
                      "pseudo_transient_iterations", "pseudo_transient_sticky",
                      "pseudo_transient_decay", "reuse_factorization", "max_hinge_step_deg",
@@ -368,6 +375,8 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     if (o.cutback_factor >= 1.0) r.fail(t.get("cutback_factor"), "[solver].cutback_factor must be < 1");
     o.line_search = r.boolean(t, "line_search", o.line_search, "[solver]");
     o.extrapolate = r.boolean(t, "extrapolate", o.extrapolate, "[solver]");
+    o.retry_from_last_equilibrium =
+        r.boolean(t, "retry_from_last_equilibrium", o.retry_from_last_equilibrium, "[solver]");
     o.tangent_predictor = r.boolean(t, "tangent_predictor", o.tangent_predictor, "[solver]");
     o.quadratic_extrapolation =
         r.boolean(t, "quadratic_extrapolation", o.quadratic_extrapolation, "[solver]");

@@ -644,6 +644,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
       if (assembler.theta_equation() >= 0 && loads.hinge_mode == HingeMode::angle)
         z[assembler.theta_equation()] = loads.hinge_angle;
       int predictor_solves = 0;
+      bool extrapolated = false;   // z is the secant (or parabola) prediction
       if (options.tangent_predictor && !have_previous && !activation_changes) {
         // The first increment of a step has no secant: predict it from the tangent where the
         // start is not already in equilibrium, and keep the prediction where its residual is the
@@ -671,6 +672,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
         const auto t0 = Clock::now();
         const bool secant = assembler.residual(guess, loads, R_guess);   // else: not extrapolated
         if (secant) z = guess;
+        extrapolated = secant;
         // Through the last three equilibria (Lagrange in the load fraction), kept where its
         // residual is the smaller: nodes that turn with a rigid body move on arcs, which the
         // secant misses by r Δθ², the parabola by r Δθ³ (SolverOptions::quadratic_extrapolation).
@@ -695,8 +697,9 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
       // Attempts in order: Newton with the configured globalization, Newton with the other one,
       // pseudo-transient continuation. With pseudo_transient_sticky, once an increment of this
       // step has needed the last, the step's later increments try it first.
-      enum class Attempt { newton, other_newton, pseudo_transient };
+      enum class Attempt { newton, newton_from_last, other_newton, pseudo_transient };
       std::vector<Attempt> attempts = {Attempt::newton};
+      if (options.retry_from_last_equilibrium && extrapolated) attempts.push_back(Attempt::newton_from_last);
       if (options.retry_other_strategy) attempts.push_back(Attempt::other_newton);
       if (options.pseudo_transient) {
         if (pseudo_transient_first) attempts.insert(attempts.begin(), Attempt::pseudo_transient);
@@ -714,6 +717,10 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
           z = z_last;
           if (assembler.theta_equation() >= 0 && loads.hinge_mode == HingeMode::angle)
             z[assembler.theta_equation()] = loads.hinge_angle;
+        } else if (a == Attempt::newton_from_last) {
+          z = z_last;
+          if (assembler.theta_equation() >= 0 && loads.hinge_mode == HingeMode::angle)
+            z[assembler.theta_equation()] = loads.hinge_angle;
         } else {
           z = z_start;
         }
@@ -721,8 +728,11 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
         ok = newton.solve(z, loads, attempt, details, line_search, a == Attempt::pseudo_transient);
         spent += attempt.newton_iterations;
         const char* label = a == Attempt::pseudo_transient ? "pseudo-transient"
-                            : line_search                  ? "line search"
-                                                           : "full Newton";
+                            : a == Attempt::newton_from_last
+                                ? (line_search ? "line search from the last equilibrium"
+                                               : "full Newton from the last equilibrium")
+                            : line_search ? "line search"
+                                          : "full Newton";
         if (ok) {
           if (a == Attempt::pseudo_transient) {
             ++out.pseudo_transient_increments;

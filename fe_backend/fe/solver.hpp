@@ -44,6 +44,11 @@ struct SolverOptions {
   // the other strategy before it is cut back.
   bool line_search = false;
   bool retry_other_strategy = true;
+  // Where the first attempt started from the secant prediction and failed, try the same strategy
+  // once more from the last equilibrium before the other one. Where the response stiffens along
+  // the step the secant overshoots: at the isometric spindle's second activation increment it
+  // puts the tendons far up their exponential limb (docs/fe.md §8).
+  bool retry_from_last_equilibrium = true;
   // Predict each increment by linear extrapolation of the last two converged increments of the
   // step (the secant predictor), instead of starting from the last converged configuration.
   bool extrapolate = true;
