@@ -51,6 +51,7 @@ shifted_after_indefinite = 1
 assembly_threads = 2
 divergence_factor = 50.0
 tangent_predictor = false
+retry_from_last_equilibrium = false
 )";
 
 std::string error_of(const std::string& text) {
@@ -95,6 +96,8 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   EXPECT_DOUBLE_EQ(f.options.divergence_factor, 50.0);
   EXPECT_FALSE(f.options.tangent_predictor);
   EXPECT_TRUE(SolverOptions{}.tangent_predictor);
+  EXPECT_FALSE(f.options.retry_from_last_equilibrium);
+  EXPECT_TRUE(SolverOptions{}.retry_from_last_equilibrium);
   const SolveSummary s = solve(f.problem, f.options);
   ASSERT_TRUE(s.converged) << s.report();
   // Total reaction balances the applied traction: 0.01 MPa on 2 x 2 mm².
