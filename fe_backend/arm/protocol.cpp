@@ -82,8 +82,9 @@ fe::SolverOptions arm_solver_options() {
   // to 4 digits at every point and no point slower (6: 12,708); medium at the paper's optimum
   // 1,568 → 1,389 (docs/arm.md).
   o.crawl_window = 4;
-  // A failed full Newton attempt from the secant prediction goes on to the line search from it,
-  // as before the FE core's retry from the last equilibrium (backend option `retry-from-last`).
+  // No retry from the last equilibrium after a failed start from the secant: the arm's
+  // measurements were made without it, and at the paper's optimum it took 643 Newton iterations
+  // against 636 (backend option `retry-from-last` turns it on; docs/fe.md §4).
   o.retry_from_last_equilibrium = false;
   // One thread per design point: a study runs as many design points at once as there are cores.
   o.assembly_threads = 1;
