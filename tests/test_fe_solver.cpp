@@ -934,7 +934,8 @@ TEST(FeSolver, AbsurdLoadEndsWithFailureReport) {
 // The kept-belly spindle's second activation increment: the secant from the first overshoots (the
 // response stiffens as the tendons stretch), and full Newton from it fails within 8 iterations.
 // Retried from the last equilibrium it converges there, in fewer iterations than the line search
-// and the pseudo-transient continuation need without the retry, at the same equilibrium.
+// and the pseudo-transient continuation need without the retry, at the same equilibrium; a shorter
+// budget for the start from the secant (SolverOptions::secant_attempt_iterations) ends it sooner.
 TEST(FeSolver, FailedSecantStartIsRetriedFromTheLastEquilibrium) {
   Problem p = isometric_spindle(0.7);
   SpindleOptions mesh_options;
@@ -963,6 +964,16 @@ TEST(FeSolver, FailedSecantStartIsRetriedFromTheLastEquilibrium) {
   EXPECT_LT(r.newton_iterations, n.newton_iterations);
   const double u_max = plain_state.displacement.cwiseAbs().maxCoeff();
   EXPECT_LT((retried_state.displacement - plain_state.displacement).cwiseAbs().maxCoeff(), 1e-6 * u_max);
+  // With a budget of 3 for the start from the secant, the retry begins 5 iterations sooner and
+  // takes the same path from the same equilibrium.
+  options.retry_from_last_equilibrium = true;
+  options.secant_attempt_iterations = 3;
+  State budgeted_state;
+  const SolveSummary budgeted = solve(p, options, &budgeted_state);
+  ASSERT_TRUE(budgeted.converged) << budgeted.report();
+  EXPECT_EQ(budgeted.steps[1].history[1].newton_iterations, r.history[1].newton_iterations - 5);
+  EXPECT_EQ(budgeted.steps[1].history[1].message, "full Newton from the last equilibrium");
+  EXPECT_LT((budgeted_state.displacement - retried_state.displacement).cwiseAbs().maxCoeff(), 1e-9 * u_max);
   std::printf("second increment %d against %d Newton iterations, the step %d against %d\n",
               r.history[1].newton_iterations, n.history[1].newton_iterations, r.newton_iterations,
               n.newton_iterations);

@@ -52,6 +52,7 @@ assembly_threads = 2
 divergence_factor = 50.0
 tangent_predictor = false
 retry_from_last_equilibrium = false
+secant_attempt_iterations = 7
 )";
 
 std::string error_of(const std::string& text) {
@@ -98,6 +99,7 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   EXPECT_TRUE(SolverOptions{}.tangent_predictor);
   EXPECT_FALSE(f.options.retry_from_last_equilibrium);
   EXPECT_TRUE(SolverOptions{}.retry_from_last_equilibrium);
+  EXPECT_EQ(f.options.secant_attempt_iterations, 7);
   const SolveSummary s = solve(f.problem, f.options);
   ASSERT_TRUE(s.converged) << s.report();
   // Total reaction balances the applied traction: 0.01 MPa on 2 x 2 mm².
@@ -154,6 +156,9 @@ TEST(FeProblemFile, OtherBadInput) {
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "assembly_threads = 2", "assembly_threads = -1"))
                 .find("[solver].assembly_threads must be >= 0"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "secant_attempt_iterations = 7", "secant_attempt_iterations = -1"))
+                .find("[solver].secant_attempt_iterations must be >= 0"),
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "divergence_factor = 50.0", "divergence_factor = 0.5"))
                 .find("[solver].divergence_factor must be > 1 (0: off)"),

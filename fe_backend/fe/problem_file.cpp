@@ -354,7 +354,7 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     const toml::table& t = r.table(*sn, "[solver]");
     r.check_keys(t, {"residual_tolerance", "absolute_residual_tolerance", "max_newton_iterations",
                      "min_increment", "max_increment", "growth_factor", "cutback_factor",
-                     "line_search", "retry_from_last_equilibrium", "extrapolate", "quadratic_extrapolation", "tangent_predictor", "verbose", "stagnation_iterations",
+                     "line_search", "retry_from_last_equilibrium", "secant_attempt_iterations", "extrapolate", "quadratic_extrapolation", "tangent_predictor", "verbose", "stagnation_iterations",
                      "crawl_window", "pseudo_transient", "pseudo_transient_shift",
                      "pseudo_transient_iterations", "pseudo_transient_sticky",
                      "pseudo_transient_decay", "reuse_factorization", "max_hinge_step_deg",
@@ -381,6 +381,11 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     o.quadratic_extrapolation =
         r.boolean(t, "quadratic_extrapolation", o.quadratic_extrapolation, "[solver]");
     o.verbose = r.boolean(t, "verbose", o.verbose, "[solver]");
+    o.secant_attempt_iterations =
+        r.integer(t, "secant_attempt_iterations", o.secant_attempt_iterations, "[solver]");
+    if (o.secant_attempt_iterations < 0)
+      r.fail(t.get("secant_attempt_iterations"),
+             "[solver].secant_attempt_iterations must be >= 0 (0: max_newton_iterations)");
     o.stagnation_iterations = r.integer(t, "stagnation_iterations", o.stagnation_iterations, "[solver]");
     if (o.stagnation_iterations < 0)
       r.fail(t.get("stagnation_iterations"), "[solver].stagnation_iterations must be >= 0 (0: off)");

@@ -312,8 +312,9 @@ class NewtonSolver {
 
   // Solves R(z; loads) = 0 from z. Fills the record; returns true when converged.
   // pseudo_transient: the steps of the pseudo-transient continuation instead of Newton steps.
+  // budget > 0: at most that many iterations instead of max_newton_iterations.
   bool solve(Eigen::VectorXd& z, const LoadValues& loads, IncrementRecord& record,
-             ResidualDetails& details, bool line_search, bool pseudo_transient = false) {
+             ResidualDetails& details, bool line_search, bool pseudo_transient = false, int budget = 0) {
     ctx_.loads = loads;
     ctx_.pseudo_shift = pseudo_transient ? options_.pseudo_transient_shift : 0.0;
     ctx_.pseudo_decay = options_.pseudo_transient_decay;
@@ -323,6 +324,7 @@ class NewtonSolver {
     // Newton's slow early iterates often turn quadratic; the test is for the damped iteration.
     ctx_.crawl_window = pseudo_transient ? options_.crawl_window : 0;
     ctx_.iteration_budget = pseudo_transient ? options_.pseudo_transient_iterations
+                            : budget > 0     ? std::min(budget, options_.max_newton_iterations)
                                              : options_.max_newton_iterations;
     KINSetNumMaxIters(kmem_, ctx_.iteration_budget);
     ctx_.residual_norms.clear();
@@ -725,7 +727,12 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
           z = z_start;
         }
         const bool line_search = a == Attempt::other_newton ? !options.line_search : options.line_search;
-        ok = newton.solve(z, loads, attempt, details, line_search, a == Attempt::pseudo_transient);
+        // A start from the secant that has a retry from the last equilibrium behind it gets a
+        // shorter budget: Newton from a good prediction converges in a few iterations.
+        const int budget = a == Attempt::newton && extrapolated && options.retry_from_last_equilibrium
+                               ? options.secant_attempt_iterations
+                               : 0;
+        ok = newton.solve(z, loads, attempt, details, line_search, a == Attempt::pseudo_transient, budget);
         spent += attempt.newton_iterations;
         const char* label = a == Attempt::pseudo_transient ? "pseudo-transient"
                             : a == Attempt::newton_from_last

@@ -49,6 +49,11 @@ struct SolverOptions {
   // the step the secant overshoots: at the isometric spindle's second activation increment it
   // puts the tendons far up their exponential limb (docs/fe.md §8).
   bool retry_from_last_equilibrium = true;
+  // With that retry, the attempt from the secant gets at most this many iterations (0:
+  // max_newton_iterations). At 233k tets that increment's full Newton from the secant ran all of
+  // its 25 iterations without converging, finding a new smallest residual often enough for the
+  // stagnation test not to stop it; from the last equilibrium it then took 6.
+  int secant_attempt_iterations = 10;
   // Predict each increment by linear extrapolation of the last two converged increments of the
   // step (the secant predictor), instead of starting from the last converged configuration.
   bool extrapolate = true;
