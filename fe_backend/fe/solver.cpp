@@ -696,9 +696,11 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
       IncrementRecord record;   // the successful attempt, or the last failed one
       ResidualDetails details;
       const Eigen::VectorXd z_start = z;
-      // Attempts in order: Newton with the configured globalization, Newton with the other one,
-      // pseudo-transient continuation. With pseudo_transient_sticky, once an increment of this
-      // step has needed the last, the step's later increments try it first.
+      // Attempts in order: Newton with the configured globalization, the same from the last
+      // equilibrium if the first started from the secant (retry_from_last_equilibrium), Newton
+      // with the other globalization, pseudo-transient continuation. With
+      // pseudo_transient_sticky, once an increment of this step has needed the last, the step's
+      // later increments try it first.
       enum class Attempt { newton, newton_from_last, other_newton, pseudo_transient };
       std::vector<Attempt> attempts = {Attempt::newton};
       if (options.retry_from_last_equilibrium && extrapolated) attempts.push_back(Attempt::newton_from_last);
@@ -713,13 +715,9 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
       for (const Attempt a : attempts) {
         IncrementRecord attempt;
         attempt.load_fraction = next;
-        if (a == Attempt::pseudo_transient) {
-          // From the last equilibrium, not the extrapolated guess: the pseudo time history then
-          // starts from a state that exists.
-          z = z_last;
-          if (assembler.theta_equation() >= 0 && loads.hinge_mode == HingeMode::angle)
-            z[assembler.theta_equation()] = loads.hinge_angle;
-        } else if (a == Attempt::newton_from_last) {
+        if (a == Attempt::pseudo_transient || a == Attempt::newton_from_last) {
+          // From the last equilibrium, not the extrapolated guess: a state that exists, for the
+          // pseudo time history to start from, and the start that does not overshoot.
           z = z_last;
           if (assembler.theta_equation() >= 0 && loads.hinge_mode == HingeMode::angle)
             z[assembler.theta_equation()] = loads.hinge_angle;
