@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <string>
+#include <utility>
 
 #include "fe_backend/fe/mesh.hpp"
 #include "fe_backend/fe/problem_file.hpp"
@@ -181,33 +182,17 @@ TEST(FeProblemFile, OtherBadInput) {
 
 // The spindle generator with its section profile; a profile it does not know names the line.
 TEST(FeProblemFile, SpindleGeneratorTakesTheSectionProfile) {
-  const std::string spindle = R"([mesh]
+  std::string spindle = R"([mesh]
 generator = "spindle"
 refinement = 0.6
 profile = "kept-belly"
-
-[[region]]
-name = "tendon_proximal"
-preset = "tendon"
-fibre = [0.0, 0.0, 1.0]
-[[region]]
-name = "transition_proximal"
-preset = "transition"
-fibre = [0.0, 0.0, 1.0]
-[[region]]
-name = "belly"
-preset = "muscle"
-fibre = [0.0, 0.0, 1.0]
-[[region]]
-name = "transition_distal"
-preset = "transition"
-fibre = [0.0, 0.0, 1.0]
-[[region]]
-name = "tendon_distal"
-preset = "tendon"
-fibre = [0.0, 0.0, 1.0]
-
-[[dirichlet]]
+)";
+  for (const auto& [region, preset] : {std::pair{"tendon_proximal", "tendon"}, {"transition_proximal", "transition"},
+                                       {"belly", "muscle"}, {"transition_distal", "transition"},
+                                       {"tendon_distal", "tendon"}})
+    spindle += std::string("[[region]]\nname = \"") + region + "\"\npreset = \"" + preset +
+               "\"\nfibre = [0.0, 0.0, 1.0]\n";
+  spindle += R"([[dirichlet]]
 set = "origin"
 
 [[step]]
