@@ -13,6 +13,8 @@
 //   bench_fe --no-retry-from-last ...  a failed Newton attempt from the secant prediction is not
 //                             repeated from the last equilibrium
 //                             (SolverOptions::retry_from_last_equilibrium)
+//   bench_fe --secant-attempt N ...  that start's iteration budget before the retry
+//                             (SolverOptions::secant_attempt_iterations; 0: max_newton_iterations)
 //   bench_fe --no-tables ...  every tangent entry searched in its column, no scatter tables
 //                             (SolverOptions::scatter_tables; the same tangent bit for bit)
 //   bench_fe --pt-decay D ... the pseudo-transient shift's decay per iteration
@@ -107,6 +109,7 @@ int main(int argc, char** argv) {
   SpindleProfile profile = SpindleProfile::kept_belly;
   bool secant = SolverOptions{}.extrapolate;
   bool retry_from_last = SolverOptions{}.retry_from_last_equilibrium;
+  int secant_attempt = SolverOptions{}.secant_attempt_iterations;
   double pt_decay = SolverOptions{}.pseudo_transient_decay;
   int crawl_window = SolverOptions{}.crawl_window;
   double forcing_max = SolverOptions{}.forcing_max;
@@ -155,6 +158,10 @@ int main(int argc, char** argv) {
       averaging = *named;
       continue;
     }
+    if (std::string(argv[i]) == "--secant-attempt" && i + 1 < argc) {
+      secant_attempt = std::atoi(argv[++i]);
+      continue;
+    }
     if (std::string(argv[i]) == "--pt-decay" && i + 1 < argc) {
       pt_decay = std::atof(argv[++i]);
       continue;
@@ -178,7 +185,7 @@ int main(int argc, char** argv) {
     const double n = std::atof(argv[i]);
     if (!(n >= 100)) {
       std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic, --reuse, --no-predictor, --no-secant, --no-retry-from-last, --no-tables, "
-                   "--profile P, --volumes V, --pt-decay D, --crawl N, --forcing F, --shifted-after N or --threads N\n",
+                   "--profile P, --secant-attempt N, --volumes V, --pt-decay D, --crawl N, --forcing F, --shifted-after N or --threads N\n",
                    argv[i]);
       return 2;
     }
@@ -220,6 +227,7 @@ int main(int argc, char** argv) {
     options.scatter_tables = tables;
     options.extrapolate = secant;
     options.retry_from_last_equilibrium = retry_from_last;
+    options.secant_attempt_iterations = secant_attempt;
     options.pseudo_transient_decay = pt_decay;
     options.crawl_window = crawl_window;
     options.forcing_max = forcing_max;

@@ -705,10 +705,11 @@ TEST(FeSolver, ReusedFactorizationsReachTheSameEquilibrium) {
 // A coarse spindle held at both tendon ends, belly pre-stretched by 0.1 and then fully activated
 // in 10 increments: the activation makes most tangents indefinite (soft matrix under active
 // stress), so its Newton steps are MINRES solves with a shifted factor.
-Problem isometric_spindle(double refinement) {
+Problem isometric_spindle(double refinement, SpindleProfile profile = SpindleProfile::fusiform) {
   Problem p;
   SpindleOptions mesh_options;
   mesh_options.refinement = refinement;
+  mesh_options.profile = profile;
   p.mesh = spindle_mesh(mesh_options);
   for (const std::string& name : p.mesh.region_names) {
     RegionSetup r = solid_region(name);
@@ -937,11 +938,7 @@ TEST(FeSolver, AbsurdLoadEndsWithFailureReport) {
 // and the pseudo-transient continuation need without the retry, at the same equilibrium; a shorter
 // budget for the start from the secant (SolverOptions::secant_attempt_iterations) ends it sooner.
 TEST(FeSolver, FailedSecantStartIsRetriedFromTheLastEquilibrium) {
-  Problem p = isometric_spindle(0.7);
-  SpindleOptions mesh_options;
-  mesh_options.refinement = 0.7;
-  mesh_options.profile = SpindleProfile::kept_belly;
-  p.mesh = spindle_mesh(mesh_options);
+  Problem p = isometric_spindle(0.7, SpindleProfile::kept_belly);
   LoadStep pre;
   pre.fibre["belly"] = FibreLoad{0.1, 0.0};
   pre.increments = 1;

@@ -676,7 +676,6 @@ Mesh spindle_mesh(const SpindleOptions& o) {
   const double L = o.length;
   const double z1 = o.tendon_fraction * L, z2 = (o.tendon_fraction + o.transition_fraction) * L;
   const double cuts[6] = {0.0, z1, z2, L - z2, L - z1, L};
-  auto radius = [&](double z) { return spindle_radius(o, z); };
   std::vector<double> zs{0.0};
   std::vector<int> layer_region;
   for (int seg = 0; seg < 5; ++seg) {
@@ -693,10 +692,10 @@ Mesh spindle_mesh(const SpindleOptions& o) {
       const double z = a + (q + 0.5) * dz;
       double ds = dz;
       if (o.profile == SpindleProfile::kept_belly) {
-        const double slope = (radius(z + 0.5 * dz) - radius(z - 0.5 * dz)) / dz;
+        const double slope = (spindle_radius(o, z + 0.5 * dz) - spindle_radius(o, z - 0.5 * dz)) / dz;
         ds *= std::sqrt(1.0 + slope * slope);
       }
-      cum[q + 1] = cum[q] + ds / (2.0 * radius(z) / M);
+      cum[q + 1] = cum[q] + ds / (2.0 * spindle_radius(o, z) / M);
     }
     const int layers = std::max(1, static_cast<int>(std::lround(cum.back())));
     for (int l = 1; l <= layers; ++l) {
@@ -715,7 +714,7 @@ Mesh spindle_mesh(const SpindleOptions& o) {
   mesh.region_names = {"tendon_proximal", "transition_proximal", "belly", "transition_distal", "tendon_distal"};
   mesh.nodes.resize(3, nd * nl);
   for (int l = 0; l < nl; ++l) {
-    const double r = radius(zs[l]);
+    const double r = spindle_radius(o, zs[l]);
     for (int i = 0; i < nd; ++i) mesh.nodes.col(l * nd + i) = Eigen::Vector3d(r * disk[i].x(), r * disk[i].y(), zs[l]);
   }
   for (int l = 0; l + 1 < nl; ++l)

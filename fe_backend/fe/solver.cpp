@@ -703,7 +703,8 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
       // later increments try it first.
       enum class Attempt { newton, newton_from_last, other_newton, pseudo_transient };
       std::vector<Attempt> attempts = {Attempt::newton};
-      if (options.retry_from_last_equilibrium && extrapolated) attempts.push_back(Attempt::newton_from_last);
+      const bool retry_from_last = options.retry_from_last_equilibrium && extrapolated;
+      if (retry_from_last) attempts.push_back(Attempt::newton_from_last);
       if (options.retry_other_strategy) attempts.push_back(Attempt::other_newton);
       if (options.pseudo_transient) {
         if (pseudo_transient_first) attempts.insert(attempts.begin(), Attempt::pseudo_transient);
@@ -727,17 +728,13 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
         const bool line_search = a == Attempt::other_newton ? !options.line_search : options.line_search;
         // A start from the secant that has a retry from the last equilibrium behind it gets a
         // shorter budget: Newton from a good prediction converges in a few iterations.
-        const int budget = a == Attempt::newton && extrapolated && options.retry_from_last_equilibrium
-                               ? options.secant_attempt_iterations
-                               : 0;
+        const int budget = a == Attempt::newton && retry_from_last ? options.secant_attempt_iterations : 0;
         ok = newton.solve(z, loads, attempt, details, line_search, a == Attempt::pseudo_transient, budget);
         spent += attempt.newton_iterations;
-        const char* label = a == Attempt::pseudo_transient ? "pseudo-transient"
-                            : a == Attempt::newton_from_last
-                                ? (line_search ? "line search from the last equilibrium"
-                                               : "full Newton from the last equilibrium")
-                            : line_search ? "line search"
-                                          : "full Newton";
+        std::string label = a == Attempt::pseudo_transient ? "pseudo-transient"
+                            : line_search                  ? "line search"
+                                                           : "full Newton";
+        if (a == Attempt::newton_from_last) label += " from the last equilibrium";
         if (ok) {
           if (a == Attempt::pseudo_transient) {
             ++out.pseudo_transient_increments;
@@ -747,7 +744,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
           record = attempt;
           break;
         }
-        failures += (failures.empty() ? "" : "; ") + std::string(label) + ": " + attempt.message;
+        failures += (failures.empty() ? "" : "; ") + label + ": " + attempt.message;
         record = attempt;
       }
       record.newton_iterations = spent;
