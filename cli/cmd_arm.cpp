@@ -31,9 +31,15 @@ struct ArmArgs {
 };
 
 arm::ArmModel load_model(const ArmArgs& a) {
-  if (!a.msh.empty()) return arm::read_arm(a.msh);   // throws naming the missing group
+  const bool exact_sections = arm::parse_arm_backend_options(a.options).exact_sections;
+  if (!a.msh.empty()) {
+    if (exact_sections)
+      throw std::invalid_argument("--options exact-sections applies to the built-in meshes, not to --msh " + a.msh);
+    return arm::read_arm(a.msh);   // throws naming the missing group
+  }
   arm::ArmOptions o;
   o.level = arm::parse_mesh_level(a.mesh);          // throws listing coarse|medium|fine
+  o.exact_sections = exact_sections;
   return arm::build_arm(o);
 }
 
@@ -111,7 +117,7 @@ void register_arm(CLI::App& app) {
     c->add_option("--options", args->options,
                   "protocol options as in a study's arm spec: pieces=N, increments=N, contact_k=, "
                   "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, pt_decay=, crawl=, volumes=nodal|patch, no-contact, no-bands, "
-                  "no-muscle-contact, ls5-path, no-predictor, quadratic, retry-from-last");
+                  "no-muscle-contact, ls5-path, no-predictor, quadratic, retry-from-last, exact-sections");
     c->add_option("--rtol", args->rtol, "Newton relative residual tolerance (default 0: absolute test only)")
         ->check(CLI::NonNegativeNumber);
     c->add_option("--atol", args->atol, "Newton absolute residual tolerance, N (default 0.02)")

@@ -51,6 +51,13 @@ TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
   EXPECT_TRUE(o.protocol.contact);
 }
 
+TEST(ArmBackendOptions, ExactSectionsAreAMeshOption) {
+  EXPECT_FALSE(parse_arm_backend_options("coarse").exact_sections);
+  EXPECT_TRUE(parse_arm_backend_options("coarse,exact-sections").exact_sections);
+  EXPECT_NE(error_of("mesh=arm.msh,exact-sections").find("exact-sections applies to the built-in meshes"),
+            std::string::npos);
+}
+
 TEST(ArmBackendOptions, DefaultsAreTheProtocolDefaults) {
   const ArmBackendOptions o = parse_arm_backend_options("");
   const ProtocolOptions defaults;

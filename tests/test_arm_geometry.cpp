@@ -287,6 +287,54 @@ TEST(ArmGeometry, TubeSectionsMatchThePcsaAndTricepsWrapsItsCylinder) {
   EXPECT_LT(closest, g.triceps_wrap_radius + 2.0);   // and it lies on it (wraps, not floats)
 }
 
+TEST(ArmGeometry, ExactAreaSectionsHaveTheEllipsesArea) {
+  // A straight tube of constant elliptic section 10 x 6 mm: its mesh volume is the section
+  // polygon's area times the length. The unit-disc polygon is the regular 6·rings-gon inscribed
+  // in the unit circle, area 3 rings sin(π / (3 rings)) (3 at 2 rings); exact_area scales it to π.
+  arm::TubeSpec spec;
+  spec.name = "straight";
+  spec.control = {{0, 0, 0}, {0, -80, 0}};
+  spec.belly = spec.tendon_proximal = spec.tendon_distal = {10.0, 6.0};
+  spec.region_fraction = {0.1, 0.1, 0.6, 0.1, 0.1};
+  const arm::Tube tube(spec);
+  const double ellipse = kPi * 10.0 * 6.0 * 80.0;
+  for (int rings : {2, 3}) {
+    double plain = 0.0, exact = 0.0;
+    const fe::Mesh a = arm::mesh_tube(tube, {rings, 12});
+    for (const auto& t : a.tets) plain += fe::tet_volume(a.nodes, t);
+    const fe::Mesh b = arm::mesh_tube(tube, {rings, 12, true});
+    for (const auto& t : b.tets) exact += fe::tet_volume(b.nodes, t);
+    const double polygon = 3.0 * rings * std::sin(kPi / (3.0 * rings));
+    EXPECT_NEAR(plain / ellipse, polygon / kPi, 1e-9) << rings << " rings";
+    EXPECT_NEAR(exact / ellipse, 1.0, 1e-9) << rings << " rings";
+  }
+  // The coarse arm: each belly's volume over its arc length is its section's area (PCSA) with
+  // exact sections, to within the chords of the curved centreline (the anconeus, short and bent,
+  // 1.5 % short; the others within 0.2 %), and the scale is the polygon's alone (up to the
+  // bend: the section planes fan, so volume is not exactly quadratic in the scale).
+  const auto g = arm::ArmGeometry::standard();
+  arm::ArmOptions options;
+  options.exact_sections = true;
+  const arm::ArmModel exact = arm::build_arm(options);
+  const auto& plain = coarse();
+  for (std::size_t k = 0; k < g.muscles.size(); ++k) {
+    const arm::Tube muscle(g.muscles[k]);
+    const auto& cuts = muscle.cuts();
+    const double belly = muscle.section(0.5 * (cuts[2] + cuts[3])).area() * (cuts[3] - cuts[2]);
+    auto belly_volume = [&](const arm::ArmModel& m) {
+      double v = 0.0;
+      for (int e : muscle_tets(m, k, "belly")) v += fe::tet_volume(m.mesh.nodes, m.mesh.tets[e]);
+      return v;
+    };
+    std::printf("%s: belly volume / (section area x length) %.4f plain, %.4f exact\n", g.muscles[k].name.c_str(),
+                belly_volume(plain) / belly, belly_volume(exact) / belly);
+    EXPECT_NEAR(belly_volume(exact) / belly, 1.0, 0.02) << g.muscles[k].name;
+    const int rings = arm::tube_resolution(g.muscles[k].name, arm::MeshLevel::coarse).rings;
+    EXPECT_NEAR(belly_volume(exact) / belly_volume(plain), kPi / (3.0 * rings * std::sin(kPi / (3.0 * rings))), 1e-6)
+        << g.muscles[k].name;
+  }
+}
+
 TEST(ArmGeometry, InsertionTendonsPullOnTheRightSideOfTheHinge) {
   // Flexors' distal tendons pass anterior of the hinge (positive flexion moment arm of a pull
   // along the tendon towards the origin), extensors' posterior. Moment arm r = ((x − c) × f̂)·axis.

@@ -45,6 +45,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       else if (key == "no-predictor") o.protocol.solver.tangent_predictor = false;
       else if (key == "quadratic") o.protocol.solver.quadratic_extrapolation = true;
       else if (key == "retry-from-last") o.protocol.solver.retry_from_last_equilibrium = true;
+      else if (key == "exact-sections") o.exact_sections = true;
       else o.level = parse_mesh_level(key);   // throws listing coarse|medium|fine
     } else if (key == "mesh") {
       o.mesh_file = value;
@@ -95,10 +96,12 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       throw std::invalid_argument("arm backend: unknown option '" + item +
                                   "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, pieces=, increments=, contact_k=, "
                                   "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, pt_decay=, crawl=, volumes=nodal|patch, no-contact, no-bands, "
-                                  "no-muscle-contact, ls5-path, no-predictor, quadratic, retry-from-last)");
+                                  "no-muscle-contact, ls5-path, no-predictor, quadratic, retry-from-last, exact-sections)");
     }
     if (end >= s.size()) break;
   }
+  if (o.exact_sections && !o.mesh_file.empty())
+    throw std::invalid_argument("arm backend: exact-sections applies to the built-in meshes, not to mesh=" + o.mesh_file);
   return o;
 }
 
@@ -108,12 +111,14 @@ ArmBackend::ArmBackend(ArmBackendOptions options) : options_(std::move(options))
   } else {
     ArmOptions a;
     a.level = options_.level;
+    a.exact_sections = options_.exact_sections;
     model_ = build_arm(a);
   }
 }
 
 std::string ArmBackend::name() const {
-  return "arm:" + (options_.mesh_file.empty() ? to_string(options_.level) : "mesh=" + options_.mesh_file);
+  if (!options_.mesh_file.empty()) return "arm:mesh=" + options_.mesh_file;
+  return std::string("arm:") + to_string(options_.level) + (options_.exact_sections ? ",exact-sections" : "");
 }
 
 std::vector<doe::Variable> ArmBackend::variables() const {

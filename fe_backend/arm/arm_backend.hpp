@@ -21,6 +21,7 @@ namespace prestretch::arm {
 
 struct ArmBackendOptions {
   MeshLevel level = MeshLevel::coarse;
+  bool exact_sections = false;      // ArmOptions::exact_sections (flag exact-sections)
   std::string mesh_file;            // non-empty: read_arm(mesh_file)
   ProtocolOptions protocol;
 };

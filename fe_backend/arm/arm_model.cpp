@@ -117,7 +117,9 @@ ArmModel build_arm(const ArmOptions& options) {
   std::vector<fe::Mesh> parts;
   int nodes = 0;
   for (const auto& spec : g.muscles) {
-    parts.push_back(mesh_tube(Tube(spec), tube_resolution(spec.name, options.level)));
+    TubeResolution resolution = tube_resolution(spec.name, options.level);
+    resolution.exact_area = options.exact_sections;
+    parts.push_back(mesh_tube(Tube(spec), resolution));
     nodes += parts.back().num_nodes();
   }
   mesh.nodes.resize(3, nodes);

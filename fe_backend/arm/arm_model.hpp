@@ -60,6 +60,7 @@ struct ArmModel {
 
 struct ArmOptions {
   MeshLevel level = MeshLevel::coarse;
+  bool exact_sections = false;   // TubeResolution::exact_area for every muscle
 };
 
 // Deterministic: the same options give the same mesh, bit for bit.

@@ -265,7 +265,15 @@ fe::Mesh mesh_tube(const Tube& tube, const TubeResolution& res) {
   const std::string& name = tube.spec().name;
   if (res.rings < 1 || res.layers < 5)
     throw std::invalid_argument("tube '" + name + "': need rings >= 1 and layers >= 5");
-  const fe::DiscTriangulation unit = fe::unit_disc(res.rings);
+  fe::DiscTriangulation unit = fe::unit_disc(res.rings);
+  if (res.exact_area) {
+    double area = 0.0;
+    for (const auto& t : unit.triangles) {
+      const Eigen::Vector2d a = unit.points[t[1]] - unit.points[t[0]], b = unit.points[t[2]] - unit.points[t[0]];
+      area += 0.5 * std::abs(a.x() * b.y() - a.y() * b.x());
+    }
+    for (auto& q : unit.points) q *= std::sqrt(M_PI / area);
+  }
   const auto& disc = unit.points;
   const auto& tris = unit.triangles;
 

@@ -91,6 +91,11 @@ struct ArmGeometry {
 // each). Tets = 18 rings² layers.
 struct TubeResolution {
   int rings = 2, layers = 10;
+  // The section polygon scaled by sqrt(π / its area), so that each section has the ellipse's area
+  // (the belly: PCSA). Without it the polygon inscribed in the ellipse is 4.5 % smaller with 2
+  // rings and 2 % with 3. Off by default until the DOE and the calibration are run with it
+  // (docs/arm.md, Known problems 2).
+  bool exact_area = false;
 };
 TubeResolution tube_resolution(const std::string& muscle, MeshLevel level);
 
