@@ -93,8 +93,8 @@ struct TubeResolution {
   int rings = 2, layers = 10;
   // The section polygon scaled by sqrt(π / its area), so that each section has the ellipse's area
   // (the belly: PCSA). Without it the polygon inscribed in the ellipse is 4.5 % smaller with 2
-  // rings and 2 % with 3. Off by default until the DOE and the calibration are run with it
-  // (docs/arm.md, Known problems 2).
+  // rings and 2 % with 3. Off by default: the measurements of docs/arm.md were made without it,
+  // all but the DOE and calibration of examples/elbow/arm-doe150-exact.toml (Known problems 2).
   bool exact_area = false;
 };
 TubeResolution tube_resolution(const std::string& muscle, MeshLevel level);
