@@ -447,12 +447,29 @@ ReportSummary write_report(const fs::path& output_dir, const StudyDefinition& de
     }
     h << ".</p>\n";
   }
-  h << "<h2>Verification (paper Table 6)</h2>\n<table><tr><th>iteration</th><th>point</th><th>status</th><th>F<sub>SM</sub></th>"
-       "<th>F<sub>FM</sub></th><th>verified</th></tr>\n";
-  for (const auto& v : a.verification)
-    h << "<tr><td>" << v.iteration << "</td><td>" << v.point_id << "</td><td>" << v.status << "</td><td>" << short_num(v.f_sm)
-      << "</td><td>" << short_num(v.f_fm) << "</td><td>" << (v.verified ? "yes" : "no") << "</td></tr>\n";
+  // Each infill point with its coordinates and its targets on both models: the optimum above comes
+  // from the metamodel refitted with the infill points, so the verified design is the row marked
+  // "yes", not necessarily that optimum.
+  h << "<h2>Verification (paper Table 6)</h2>\n<table><tr><th>iteration</th><th>point</th>";
+  for (const auto& v : vars) h << "<th>" << html(v.name) << "</th>";
+  for (const auto& t : def.targets)
+    h << "<th>" << html(t.response) << " (surrogate)</th><th>" << html(t.response) << " (backend)</th>";
+  h << "<th>status</th><th>F<sub>SM</sub></th><th>F<sub>FM</sub></th><th>verified</th></tr>\n";
+  auto cell = [](const NamedValues& values, const std::string& name) {
+    const auto it = values.find(name);
+    return it == values.end() ? std::string("–") : short_num(it->second);
+  };
+  for (const auto& v : a.verification) {
+    h << "<tr><td>" << v.iteration << "</td><td>" << v.point_id << "</td>";
+    for (const auto& x : vars) h << "<td>" << cell(v.point, x.name) << "</td>";
+    for (const auto& t : def.targets)
+      h << "<td>" << cell(v.predicted, t.response) << "</td><td>" << cell(v.actual, t.response) << "</td>";
+    h << "<td>" << v.status << "</td><td>" << short_num(v.f_sm) << "</td><td>" << short_num(v.f_fm) << "</td><td>"
+      << (v.verified ? "yes" : "no") << "</td></tr>\n";
+  }
   h << "</table>\n";
+  if (a.verified && !a.verification.empty() && a.verification.back().verified)
+    h << "<p>Verified design: point " << a.verification.back().point_id << ".</p>\n";
   if (!a.reruns.empty()) {
     h << "<h2>Sampled points closest to the optimum, rerun</h2>\n<table><tr><th>rank</th><th>point</th><th>distance</th>"
          "<th>F original</th><th>F rerun</th><th>status</th></tr>\n";

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -141,6 +142,18 @@ TEST(StudyEndToEnd, FriedmanStudyFindsTheKnownAnswers) {
   const auto j = nlohmann::json::parse(slurp(dir / "out" / "report.json"));
   EXPECT_EQ(j.at("analysis").at("verification").back().at("f_fm").get<double>(), last.f_fm);
   EXPECT_EQ(j.at("points").at("failed"), 0);
+  // The HTML's verification table names the verified design's coordinates and its backend value.
+  const std::string page = slurp(dir / "out" / "report.html");
+  auto td = [](double v) {
+    char buf[48];
+    std::snprintf(buf, sizeof buf, "<td>%.5g</td>", v);
+    return std::string(buf);
+  };
+  const std::size_t table = page.find("Verification (paper Table 6)");
+  ASSERT_NE(table, std::string::npos);
+  for (const auto& [name, value] : last.point) EXPECT_NE(page.find(td(value), table), std::string::npos) << name;
+  EXPECT_NE(page.find(td(last.actual.at("y")), table), std::string::npos);
+  EXPECT_NE(page.find("Verified design: point " + std::to_string(last.point_id)), std::string::npos);
 
   // A second run recomputes nothing and leaves the numbers as they are.
   const std::string before = slurp(dir / "out" / "report" / "verification.csv");
