@@ -468,8 +468,9 @@ ReportSummary write_report(const fs::path& output_dir, const StudyDefinition& de
       << (v.verified ? "yes" : "no") << "</td></tr>\n";
   }
   h << "</table>\n";
-  if (a.verified && !a.verification.empty() && a.verification.back().verified)
-    h << "<p>Verified design: point " << a.verification.back().point_id << ".</p>\n";
+  const auto verified = std::find_if(a.verification.begin(), a.verification.end(),
+                                     [](const VerificationStep& v) { return v.verified; });
+  if (verified != a.verification.end()) h << "<p>Verified design: point " << verified->point_id << ".</p>\n";
   if (!a.reruns.empty()) {
     h << "<h2>Sampled points closest to the optimum, rerun</h2>\n<table><tr><th>rank</th><th>point</th><th>distance</th>"
          "<th>F original</th><th>F rerun</th><th>status</th></tr>\n";

@@ -64,6 +64,13 @@ std::vector<int> muscle_tets(const arm::ArmModel& model, std::size_t m, const st
   return out;
 }
 
+// Mesh volume of muscle m (mm³), or of one of its parts.
+double muscle_volume(const arm::ArmModel& model, std::size_t m, const std::string& only_part = "") {
+  double v = 0.0;
+  for (int e : muscle_tets(model, m, only_part)) v += fe::tet_volume(model.mesh.nodes, model.mesh.tets[e]);
+  return v;
+}
+
 std::vector<int> muscle_nodes(const arm::ArmModel& model, std::size_t m) {
   std::set<int> nodes;
   for (int e : muscle_tets(model, m)) nodes.insert(model.mesh.tets[e].begin(), model.mesh.tets[e].end());
@@ -267,8 +274,8 @@ TEST(ArmGeometry, TubeSectionsMatchThePcsaAndTricepsWrapsItsCylinder) {
     EXPECT_LT(tube.section(0.5 * (cuts[4] + cuts[5])).area(), 0.5 * g.muscles[k].pcsa_mm2);
     // The mesh volume against ∫ A(s) ds: the polygonal section is inscribed in the ellipse
     // (12-gon at 2 rings: area 0.955 of the ellipse), so a few percent below.
-    double volume = 0.0, integral = 0.0;
-    for (int e : muscle_tets(m, k)) volume += fe::tet_volume(m.mesh.nodes, m.mesh.tets[e]);
+    const double volume = muscle_volume(m, k);
+    double integral = 0.0;
     const int n = 2000;
     for (int q = 0; q < n; ++q) integral += tube.section((q + 0.5) * tube.length() / n).area() * tube.length() / n;
     EXPECT_LT(volume, integral) << g.muscles[k].name;
@@ -321,16 +328,12 @@ TEST(ArmGeometry, ExactAreaSectionsHaveTheEllipsesArea) {
     const arm::Tube muscle(g.muscles[k]);
     const auto& cuts = muscle.cuts();
     const double belly = muscle.section(0.5 * (cuts[2] + cuts[3])).area() * (cuts[3] - cuts[2]);
-    auto belly_volume = [&](const arm::ArmModel& m) {
-      double v = 0.0;
-      for (int e : muscle_tets(m, k, "belly")) v += fe::tet_volume(m.mesh.nodes, m.mesh.tets[e]);
-      return v;
-    };
+    const double plain_volume = muscle_volume(plain, k, "belly"), exact_volume = muscle_volume(exact, k, "belly");
     std::printf("%s: belly volume / (section area x length) %.4f plain, %.4f exact\n", g.muscles[k].name.c_str(),
-                belly_volume(plain) / belly, belly_volume(exact) / belly);
-    EXPECT_NEAR(belly_volume(exact) / belly, 1.0, 0.02) << g.muscles[k].name;
+                plain_volume / belly, exact_volume / belly);
+    EXPECT_NEAR(exact_volume / belly, 1.0, 0.02) << g.muscles[k].name;
     const int rings = arm::tube_resolution(g.muscles[k].name, arm::MeshLevel::coarse).rings;
-    EXPECT_NEAR(belly_volume(exact) / belly_volume(plain), kPi / (3.0 * rings * std::sin(kPi / (3.0 * rings))), 1e-6)
+    EXPECT_NEAR(exact_volume / plain_volume, kPi / (3.0 * rings * std::sin(kPi / (3.0 * rings))), 1e-6)
         << g.muscles[k].name;
   }
 }
