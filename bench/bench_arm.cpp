@@ -1,7 +1,7 @@
 // bench_arm [coarse|medium|fine ...] [--prestretch an=..,...] [--pieces N] [--held] [--reuse]
 //           [--max-hinge-step DEG] [--max-turn DEG] [--pt-decay D] [--crawl N] [--volumes nodal|patch] [--ls5-path]
 //           [--no-predictor] [--quadratic] [--no-tables] [--pt-sticky] [--no-line-search-retry] [--search]
-//           [--verbose]
+//           [--sequenced] [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
 // solves, peak RSS, and the time per Newton iteration split into assembly, factorization and
@@ -22,7 +22,9 @@
 // (SolverOptions::scatter_tables). --pt-sticky: SolverOptions::pseudo_transient_sticky.
 // --no-line-search-retry: no line-search attempt after full Newton fails
 // (SolverOptions::retry_other_strategy = false). --search: free-hinge steps by the angle search
-// alone (ProtocolOptions::free_ramp and release_in_moment_mode off).
+// alone (ProtocolOptions::free_ramp and release_in_moment_mode off). --sequenced: mesh sequencing
+// (run_protocol_sequenced): the protocol on the coarse mesh first, each step here by Newton from
+// its equilibrium; the coarse run's time is in the protocol time.
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -48,6 +50,7 @@ int main(int argc, char** argv) {
   bool tables = arm::ProtocolOptions{}.solver.scatter_tables;
   bool sticky = arm::ProtocolOptions{}.solver.pseudo_transient_sticky;
   bool line_search_retry = arm::ProtocolOptions{}.solver.retry_other_strategy, search_only = false;
+  bool sequenced = false;
   fe::VolumeAveraging averaging = arm::ProtocolOptions{}.volume_averaging;
   int pieces = arm::ProtocolOptions{}.activation_pieces;
   double max_hinge_step_deg = arm::ProtocolOptions{}.solver.max_hinge_step * 180.0 / M_PI;
@@ -67,6 +70,7 @@ int main(int argc, char** argv) {
     else if (a == "--pt-sticky") sticky = true;
     else if (a == "--no-line-search-retry") line_search_retry = false;
     else if (a == "--search") search_only = true;
+    else if (a == "--sequenced") sequenced = true;
     else if (a == "--reuse") reuse = true;
     else if (a == "--max-hinge-step" && i + 1 < argc) max_hinge_step_deg = std::atof(argv[++i]);
     else if (a == "--max-turn" && i + 1 < argc) max_turn_deg = std::atof(argv[++i]);
@@ -108,7 +112,10 @@ int main(int argc, char** argv) {
       po.solver.pseudo_transient_sticky = sticky;
       po.solver.retry_other_strategy = line_search_retry;
       if (search_only) po.free_ramp = po.release_in_moment_mode = false;
-      const arm::ProtocolSummary s = arm::run_protocol(model, p, po);
+      arm::ArmModel coarse;
+      if (sequenced) coarse = arm::build_arm(arm::ArmOptions{});
+      const arm::ProtocolSummary s =
+          sequenced ? arm::run_protocol_sequenced(model, coarse, p, po) : arm::run_protocol(model, p, po);
       int newton = 0, solves = 0;
       double assembly = 0, factorization = 0, solve = 0;
       for (const auto& st : s.steps) {
@@ -125,14 +132,16 @@ int main(int argc, char** argv) {
                   "FE solves %d  converged %s  peak RSS %.1f MB\n",
                   level.c_str(), s.num_tets, s.num_equations, build_s, s.wall_seconds, newton, solves,
                   s.converged ? "yes" : "NO", ru.ru_maxrss / 1024.0);
-      // Where the time goes; the rest of the protocol time is contact search, penetration
-      // reports, insertion forces and the bookkeeping between solves.
+      // Where the time goes on this mesh (the coarse run of --sequenced apart); the rest of the
+      // protocol time is contact search, penetration reports, insertion forces and the
+      // bookkeeping between solves.
       const double per = 1.0 / std::max(1, newton);
+      const double own_seconds = s.wall_seconds - s.coarse.wall_seconds;
       std::printf("bench_arm %-6s per Newton iteration: assembly %.4f s  factorization %.4f s  solve %.4f s  "
                   "other %.4f s (totals %.1f / %.1f / %.1f / %.1f s)\n",
                   level.c_str(), assembly * per, factorization * per, solve * per,
-                  (s.wall_seconds - assembly - factorization - solve) * per, assembly, factorization, solve,
-                  s.wall_seconds - assembly - factorization - solve);
+                  (own_seconds - assembly - factorization - solve) * per, assembly, factorization, solve,
+                  own_seconds - assembly - factorization - solve);
     }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_arm: %s\n", e.what());

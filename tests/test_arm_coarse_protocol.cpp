@@ -52,3 +52,31 @@ TEST(ArmCoarseProtocol, PaperOptimumGivesAPlausibleRangeOfMotion) {
   EXPECT_LT(s.r, 1.0);
   EXPECT_GT(s.elbow_moment_Nmm, 0.0);
 }
+
+// Mesh sequencing onto the same mesh: each step starts from the coarse run's equilibrium of that
+// step (the change over the step added to this run's previous state), which is then already this
+// mesh's equilibrium: no step needs a Newton iteration, none falls back to its path, and the
+// angles are those of the path-following run reported with it.
+TEST(ArmCoarseProtocol, SequencingOntoTheSameMeshStartsEachStepInEquilibrium) {
+  const ArmModel model = build_arm(ArmOptions{});
+  const Prestretch optimum = {{"an", 0.41137}, {"bi", 0.1574}, {"ba", 0.35413}, {"br", 0.19412},
+                              {"tr", 0.4252}};
+  const ProtocolSummary s = run_protocol_sequenced(model, model, optimum);
+  ASSERT_TRUE(s.coarse.used);
+  ASSERT_TRUE(s.coarse.converged) << s.coarse.message;
+  ASSERT_TRUE(s.converged) << s.failed_step << ": " << s.message;
+  ASSERT_EQ(s.steps.size(), 6u);
+  for (int k : {0, 1, 2, 3, 5}) {
+    EXPECT_EQ(s.steps[k].started_from, "the coarse mesh's equilibrium") << s.steps[k].name;
+    EXPECT_EQ(s.steps[k].newton_iterations, 0) << s.steps[k].name;
+  }
+  EXPECT_EQ(s.steps[4].started_from, "LS-3");
+  EXPECT_GT(s.coarse.newton_iterations, 100);
+  EXPECT_NEAR(s.theta_ex, s.coarse.theta_ex, 1e-9);
+  EXPECT_NEAR(s.theta_fl, s.coarse.theta_fl, 1e-9);
+  EXPECT_NEAR(s.r, s.coarse.r, 1e-9);
+  EXPECT_GE(s.wall_seconds, s.coarse.wall_seconds);
+  const auto j = s.to_json();
+  EXPECT_NEAR(j.at("sequenced_from").at("r").get<double>(), s.coarse.r, 1e-15);
+  EXPECT_NE(s.report().find("mesh sequencing: the coarse mesh"), std::string::npos);
+}

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <memory>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <stdexcept>
@@ -15,6 +16,7 @@
 #include "fe_backend/fe/surface_contact.hpp"
 #include "fe_backend/fe/forces.hpp"
 #include "fe_backend/fe/output_fields.hpp"
+#include "fe_backend/fe/transfer.hpp"
 #include "fe_backend/fe/vtu.hpp"
 
 namespace prestretch::arm {
@@ -127,6 +129,17 @@ nlohmann::json ProtocolSummary::to_json() const {
     j["first_attempt_failure"] = first_attempt_failure;
     j["retried"] = retried;
   }
+  if (coarse.used) {
+    j["sequenced_from"] = {{"converged", coarse.converged}, {"num_tets", coarse.num_tets},
+                           {"newton_iterations", coarse.newton_iterations}, {"wall_seconds", coarse.wall_seconds}};
+    if (coarse.converged) {
+      j["sequenced_from"]["theta_ex"] = coarse.theta_ex;
+      j["sequenced_from"]["theta_fl"] = coarse.theta_fl;
+      j["sequenced_from"]["r"] = coarse.r;
+    } else {
+      j["sequenced_from"]["message"] = coarse.message;
+    }
+  }
   if (!converged) {
     j["failed_step"] = failed_step;
     j["message"] = message;
@@ -149,8 +162,19 @@ std::string ProtocolSummary::report() const {
     os << line;
     for (const auto& [k, f] : s.force_N) os << " " << k << "=" << fmt("%.2f", f);
     os << "\n";
-    if (!s.started_from.empty()) os << "  started from the state of " << s.started_from << "\n";
+    if (!s.started_from.empty()) os << "  started from: " << s.started_from << "\n";
     if (!s.message.empty()) os << "  " << s.message << "\n";
+  }
+  if (coarse.used) {
+    if (coarse.converged)
+      std::snprintf(line, sizeof line,
+                    "mesh sequencing: the coarse mesh (%d tets) in %.2f s, %d Newton iterations: Θ_Ex %.2f  Θ_Fl %.2f  r %.4f\n",
+                    coarse.num_tets, coarse.wall_seconds, coarse.newton_iterations, coarse.theta_ex,
+                    coarse.theta_fl, coarse.r);
+    else
+      std::snprintf(line, sizeof line, "mesh sequencing: the coarse mesh failed (%.2f s; %s): every step followed its path\n",
+                    coarse.wall_seconds, coarse.message.substr(0, 200).c_str());
+    os << line;
   }
   if (!first_attempt_failure.empty())
     os << "retried " << retried << "; the first attempt failed: " << first_attempt_failure << "\n";
@@ -475,8 +499,13 @@ StepRecord ArmSimulation::run(fe::LoadStep step) {
   if (impl_->state.initialized) {
     std::vector<std::string> sets;
     for (const MusclePart& m : model_.muscles) sets.push_back(m.insertion_set());
-    const auto forces = fe::node_set_forces(*impl_->assembler, impl_->state, sets);
-    for (const MusclePart& m : model_.muscles) rec.force_N[m.key] = forces.at(m.insertion_set()).magnitude;
+    try {
+      const auto forces = fe::node_set_forces(*impl_->assembler, impl_->state, sets);
+      for (const MusclePart& m : model_.muscles) rec.force_N[m.key] = forces.at(m.insertion_set()).magnitude;
+    } catch (const std::invalid_argument&) {
+      // A failed solve from a start with an inverted element (mesh sequencing): no forces.
+      if (rec.converged) throw;
+    }
   }
   rec.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   return rec;
@@ -733,8 +762,15 @@ void ArmSimulation::write_vtu(const std::string& directory, double time) {
 }
 
 namespace {
+// Mesh sequencing (run_protocol_sequenced): the state a step starts from instead of the end of
+// the step before it (`here`), by step index (0: LS-1 … 5: LS-6), given the summary so far (M_E).
+using StepStart = std::function<std::optional<ArmSimulation::Checkpoint>(
+    int step, const ProtocolSummary& so_far, const ArmSimulation::Checkpoint& here)>;
+
 ProtocolSummary run_protocol_once(const ArmModel& model, const Prestretch& prestretch,
-                                  const ProtocolOptions& options, const std::string& vtu_directory) {
+                                  const ProtocolOptions& options, const std::string& vtu_directory,
+                                  const StepStart& start_at = nullptr,
+                                  std::vector<ArmSimulation::Checkpoint>* ends = nullptr) {
   const auto t0 = Clock::now();
   ArmSimulation sim(model, prestretch, options);   // validates before any solve
   ProtocolSummary out;
@@ -765,6 +801,7 @@ ProtocolSummary run_protocol_once(const ArmModel& model, const Prestretch& prest
                     fmt("%.4g", options.max_insertion_force_N) + " N (max_insertion_force_N)";
     }
     out.steps.push_back(rec);
+    if (ends) ends->push_back(sim.checkpoint());
     if (options.after_step) options.after_step(rec);
     if (!vtu_directory.empty() && rec.converged) sim.write_vtu(vtu_directory, ++index);
     if (!rec.converged) {
@@ -773,15 +810,48 @@ ProtocolSummary run_protocol_once(const ArmModel& model, const Prestretch& prest
     }
     return rec.converged;
   };
+  // Step `index` from start_at's state where it gives one; where the step does not converge from
+  // there, along its path from the end of the step before it (both attempts' work counted).
+  auto from_start = [&](int index, const std::function<StepRecord()>& step) {
+    const ArmSimulation::Checkpoint previous = sim.checkpoint();
+    const std::optional<ArmSimulation::Checkpoint> start =
+        start_at ? start_at(index, out, previous) : std::optional<ArmSimulation::Checkpoint>{};
+    if (!start) return step();
+    sim.restore(*start);
+    // The start is near this step's equilibrium, under the step's full loads: hold the hinge
+    // while Newton takes up what the meshes differ by, then release it (a free hinge turns by
+    // tens of degrees in a full Newton step, ProtocolOptions::free_ramp); no cut-backs, which
+    // would repeat the same solve with nothing to ramp.
+    ProtocolOptions confirm = options;
+    confirm.free_ramp = false;
+    confirm.increments = 1;
+    confirm.solver.min_increment = 1.0;
+    // The medium mesh at the paper's optimum: LS-1 from the coarse equilibrium reached 0.072 N
+    // after 15 iterations (0.02 N asked), with more than the mesh differences to take up.
+    confirm.solver.max_newton_iterations = 40;
+    sim.set_options(confirm);
+    StepRecord rec = step();
+    sim.set_options(options);
+    rec.started_from = "the coarse mesh's equilibrium";
+    if (rec.converged) return rec;
+    sim.restore(previous);
+    StepRecord along = step();
+    add_work(along, rec);
+    along.wall_seconds += rec.wall_seconds;
+    along.started_from = "its path (not converged from the coarse mesh's equilibrium: " + rec.message + ")";
+    return along;
+  };
   if (!vtu_directory.empty()) sim.write_vtu(vtu_directory, 0);
-  bool ok = keep(sim.prestretch_step());
+  bool ok = keep(from_start(0, [&] { return sim.prestretch_step(); }));
   if (ok) out.theta_ls1 = out.steps.back().theta_deg;
-  ok = ok && keep(sim.angle_step("LS-2 elbow moment", model.theta_ini_deg));
+  ok = ok && keep(from_start(1, [&] { return sim.angle_step("LS-2 elbow moment", model.theta_ini_deg); }));
   if (ok) out.elbow_moment_Nmm = out.steps.back().hinge_moment_Nmm;
-  ok = ok && keep(sim.load_step("LS-3 gravity", out.elbow_moment_Nmm, true, {}));
+  ok = ok && keep(from_start(2, [&] { return sim.load_step("LS-3 gravity", out.elbow_moment_Nmm, true, {}); }));
   if (ok) out.theta_ls3 = out.steps.back().theta_deg;
   const ArmSimulation::Checkpoint after_ls3 = sim.checkpoint();
-  ok = ok && keep(sim.load_step("LS-4 extensors", out.elbow_moment_Nmm, true, extensors_on));
+  ok = ok && keep(from_start(3, [&] {
+         return sim.load_step("LS-4 extensors", out.elbow_moment_Nmm, true, extensors_on);
+       }));
   if (ok) out.theta_ex = out.steps.back().theta_deg;
   if (ok) {
     // LS-5 from LS-3's equilibrium (ProtocolOptions::ls5_from_ls3), else along the path from LS-4.
@@ -801,7 +871,7 @@ ProtocolSummary run_protocol_once(const ArmModel& model, const Prestretch& prest
     }
     ok = keep(ls5);
   }
-  ok = ok && keep(sim.load_step("LS-6 flexors", out.elbow_moment_Nmm, true, flexors_on));
+  ok = ok && keep(from_start(5, [&] { return sim.load_step("LS-6 flexors", out.elbow_moment_Nmm, true, flexors_on); }));
   if (ok) out.theta_fl = out.steps.back().theta_deg;
   out.converged = ok;
   if (ok) {
@@ -816,9 +886,14 @@ ProtocolSummary run_protocol_once(const ArmModel& model, const Prestretch& prest
 }
 }  // namespace
 
-ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch,
-                             const ProtocolOptions& options, const std::string& vtu_directory) {
-  ProtocolSummary first = run_protocol_once(model, prestretch, options, vtu_directory);
+namespace {
+// run_protocol with the starts of mesh sequencing; `ends` receives the step end states of the
+// attempt reported.
+ProtocolSummary run_with_retries(const ArmModel& model, const Prestretch& prestretch,
+                                 const ProtocolOptions& options, const std::string& vtu_directory,
+                                 const StepStart& start_at, std::vector<ArmSimulation::Checkpoint>* ends) {
+  if (ends) ends->clear();
+  ProtocolSummary first = run_protocol_once(model, prestretch, options, vtu_directory, start_at, ends);
   if (first.converged) return first;
   // Retries from the start, each changing one thing against the first attempt, until one converges.
   std::vector<std::pair<std::string, ProtocolOptions>> retries;
@@ -836,7 +911,8 @@ ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch
   ProtocolSummary last = first;
   double seconds = first.wall_seconds;
   for (const auto& [how, o] : retries) {
-    last = run_protocol_once(model, prestretch, o, vtu_directory);
+    if (ends) ends->clear();
+    last = run_protocol_once(model, prestretch, o, vtu_directory, start_at, ends);
     seconds += last.wall_seconds;
     last.first_attempt_failure = first_failure;
     last.retried = how;
@@ -844,6 +920,95 @@ ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch
   }
   last.wall_seconds = seconds;
   return last;
+}
+
+constexpr double kSequencingKeptDepth_mm = 0.2;
+
+// A displacement field of `from` on the mesh of `to`, a model of the same muscles: transferred
+// muscle by muscle (fe::transfer_displacement).
+Eigen::Matrix3Xd transfer_field(const ArmModel& from, const Eigen::Matrix3Xd& u, const ArmModel& to) {
+  std::map<std::string, int> muscle;
+  for (std::size_t m = 0; m < to.muscles.size(); ++m) muscle[to.muscles[m].name] = static_cast<int>(m);
+  const fe::BodyOfRegion body = [&](const std::string& region) {
+    const auto it = muscle.find(region.substr(0, region.find('.')));
+    return it == muscle.end() ? -1 : it->second;
+  };
+  return fe::transfer_displacement(from.mesh, u, to.mesh, body);
+}
+
+// The start of step `step` on `to` (problem `to_problem`) from the step end states of `from`
+// (coarse_ends, one per step): `here`, the end of the step before it on `to`, plus the change
+// the coarse mesh made over the step, transferred, so the finer mesh's own corrections to the
+// coarse states are kept (the full transfer of the coarse state where `here` is the reference
+// state); the step's loads by region name and its activations.
+ArmSimulation::Checkpoint sequenced_start(const ArmModel& from, const std::vector<ArmSimulation::Checkpoint>& coarse_ends,
+                                          int step, int before, const ArmSimulation::Checkpoint& here,
+                                          const ArmModel& to, const fe::Problem& to_problem) {
+  const ArmSimulation::Checkpoint& end = coarse_ends.at(step);
+  ArmSimulation::Checkpoint out = end;
+  if (here.state.initialized && before >= 0) {
+    const ArmSimulation::Checkpoint& begin = coarse_ends.at(before);
+    out.state.displacement =
+        here.state.displacement + transfer_field(from, end.state.displacement - begin.state.displacement, to);
+    out.state.hinge_angle = here.state.hinge_angle + (end.state.hinge_angle - begin.state.hinge_angle);
+  } else {
+    out.state.displacement = transfer_field(from, end.state.displacement, to);
+  }
+  // A rounder section pressed against a bone where the coarser one touched it: out of the bone
+  // (the medium mesh's triceps over the humerus at the paper's optimum: 1.35 mm deep, 270 N on
+  // one node) down to the depth the penalty leaves at equilibrium (the goal: 0.2 mm).
+  Eigen::Matrix3Xd x = to.mesh.nodes + out.state.displacement;
+  fe::push_out_of_capsules(to_problem, x, out.state.hinge_angle, kSequencingKeptDepth_mm);
+  out.state.displacement = x - to.mesh.nodes;
+  out.state.loads.fibre.assign(to.mesh.region_names.size(), fe::FibreLoad{});
+  for (std::size_t r = 0; r < to.mesh.region_names.size(); ++r)
+    out.state.loads.fibre[r] = end.state.loads.fibre.at(from.mesh.region(to.mesh.region_names[r]));
+  if (out.state.loads.hinge_mode == fe::HingeMode::angle) out.state.loads.hinge_angle = out.state.hinge_angle;
+  return out;
+}
+}  // namespace
+
+ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch,
+                             const ProtocolOptions& options, const std::string& vtu_directory) {
+  return run_with_retries(model, prestretch, options, vtu_directory, nullptr, nullptr);
+}
+
+ProtocolSummary run_protocol_sequenced(const ArmModel& model, const ArmModel& coarse,
+                                       const Prestretch& prestretch, const ProtocolOptions& options,
+                                       const std::string& vtu_directory) {
+  validate_prestretch(model, prestretch, options);
+  ProtocolOptions on_coarse_options = options;
+  on_coarse_options.after_step = nullptr;
+  std::vector<ArmSimulation::Checkpoint> coarse_ends;
+  const ProtocolSummary on_coarse =
+      run_with_retries(coarse, prestretch, on_coarse_options, "", nullptr, &coarse_ends);
+  const fe::Problem problem = arm_problem(model, options);   // its capsules
+  StepStart start_at;
+  if (on_coarse.converged)
+    start_at = [&](int step, const ProtocolSummary& so_far,
+                   const ArmSimulation::Checkpoint& here) -> std::optional<ArmSimulation::Checkpoint> {
+      if (step == 4) return std::nullopt;   // LS-5 has LS-3's loads and starts from LS-3's state
+      // LS-6 follows LS-5, which ends in LS-3's equilibrium.
+      ArmSimulation::Checkpoint c =
+          sequenced_start(coarse, coarse_ends, step, step == 5 ? 4 : step - 1, here, model, problem);
+      if (step >= 2) {   // M_E of this mesh, from its own LS-2
+        c.state.hinge_moment = so_far.elbow_moment_Nmm;
+        c.state.loads.hinge_moment = so_far.elbow_moment_Nmm;
+      }
+      return c;
+    };
+  ProtocolSummary out = run_with_retries(model, prestretch, options, vtu_directory, start_at, nullptr);
+  out.coarse.used = true;
+  out.coarse.converged = on_coarse.converged;
+  out.coarse.num_tets = on_coarse.num_tets;
+  out.coarse.r = on_coarse.r;
+  out.coarse.theta_ex = on_coarse.theta_ex;
+  out.coarse.theta_fl = on_coarse.theta_fl;
+  for (const StepRecord& s : on_coarse.steps) out.coarse.newton_iterations += s.newton_iterations;
+  out.coarse.wall_seconds = on_coarse.wall_seconds;
+  out.coarse.message = on_coarse.converged ? "" : on_coarse.failed_step + ": " + on_coarse.message;
+  out.wall_seconds += on_coarse.wall_seconds;
+  return out;
 }
 
 }  // namespace prestretch::arm

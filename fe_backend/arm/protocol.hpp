@@ -151,6 +151,15 @@ struct ProtocolSummary {
   // How the attempt reported here differs from the first ("without the tangent predictor", "with a
   // wider contact onset"; empty for the first attempt).
   std::string retried;
+  // Mesh sequencing (run_protocol_sequenced): the run on the coarse mesh whose step equilibria
+  // started the steps here. Its wall time is counted in wall_seconds.
+  struct Sequencing {
+    bool used = false, converged = false;
+    int num_tets = 0, newton_iterations = 0;
+    double r = 0, theta_ex = 0, theta_fl = 0, wall_seconds = 0;
+    std::string message;   // where it failed (then every step here followed its path)
+  };
+  Sequencing coarse;
   nlohmann::json to_json() const;          // the `arm run` result keys
   std::string report() const;              // a table for the terminal
   // theta_*, M_E, flexion, extension, rom, r, F_<key>_ls4, F_<key>_ls6.
@@ -209,6 +218,10 @@ class ArmSimulation {
   };
   Checkpoint checkpoint() const;
   void restore(const Checkpoint& c);
+  // The options of the steps from here on. The FE problem keeps the contact, band and volume
+  // settings it was built with.
+  void set_options(const ProtocolOptions& options) { options_ = options; }
+  const ProtocolOptions& options() const { return options_; }
 
  private:
   StepRecord run(fe::LoadStep step);
@@ -225,5 +238,17 @@ class ArmSimulation {
 // vtu_directory it writes a VTU series (one file per load step).
 ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch,
                              const ProtocolOptions& options = {}, const std::string& vtu_directory = "");
+
+// Mesh sequencing (the grid sequencing of PETSc's SNES): LS-1 … LS-6 along the load path on
+// `coarse`, then each step on `model` by Newton from the coarse mesh's equilibrium at the end of
+// that step, transferred muscle by muscle (fe::transfer_displacement; LS-3 … LS-6 with this mesh's
+// own M_E from its LS-2). The equilibria of a hyperelastic body with frictionless contact do not
+// depend on the path that reached them, so where both converge to the same branch the result is
+// that of run_protocol on `model`, without following the path on the expensive mesh. A step that
+// does not converge from the transferred state follows its path from this mesh's previous step;
+// where the coarse run fails, every step does. `coarse` must have the muscles of `model`.
+ProtocolSummary run_protocol_sequenced(const ArmModel& model, const ArmModel& coarse,
+                                       const Prestretch& prestretch, const ProtocolOptions& options = {},
+                                       const std::string& vtu_directory = "");
 
 }  // namespace prestretch::arm

@@ -1,7 +1,7 @@
 # General finite-strain FE core. Never includes the arm model.
 prestretch_library(fe
-  SOURCES problem.cpp assembly.cpp cholmod_solver.cpp solver.cpp material.cpp mesh.cpp vtu.cpp fibre_reference.cpp contact.cpp surface_contact.cpp forces.cpp laplace.cpp problem_file.cpp output_fields.cpp
-  HEADERS material.hpp mesh.hpp problem.hpp solver.hpp assembly.hpp cholmod_solver.hpp vtu.hpp fibre_reference.hpp contact.hpp surface_contact.hpp forces.hpp laplace.hpp problem_file.hpp output_fields.hpp
+  SOURCES problem.cpp assembly.cpp cholmod_solver.cpp solver.cpp material.cpp mesh.cpp vtu.cpp fibre_reference.cpp contact.cpp surface_contact.cpp forces.cpp laplace.cpp problem_file.cpp output_fields.cpp transfer.cpp
+  HEADERS material.hpp mesh.hpp problem.hpp solver.hpp assembly.hpp cholmod_solver.hpp vtu.hpp fibre_reference.hpp contact.hpp surface_contact.hpp forces.hpp laplace.hpp problem_file.hpp output_fields.hpp transfer.hpp
   PUBLIC_LIBS Eigen3::Eigen nlohmann_json::nlohmann_json
   PRIVATE_LIBS SUNDIALS::kinsol_shared SUNDIALS::nvecserial_shared CHOLMOD::CHOLMOD Threads::Threads tomlplusplus::tomlplusplus)
 # Only to switch off CHOLMOD's fixed-size OpenMP regions around its calls (cholmod_solver.cpp).

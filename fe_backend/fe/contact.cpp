@@ -179,4 +179,59 @@ Penetration max_penetration(const Problem& problem, const Eigen::Matrix3Xd& x, d
   return worst;
 }
 
+int push_out_of_capsules(const Problem& problem, Eigen::Matrix3Xd& x, double theta, double keep_depth) {
+  const Mesh& mesh = problem.mesh;
+  std::vector<char> held(mesh.num_nodes(), 0);
+  if (problem.hinge)
+    for (int a : mesh.node_set(problem.hinge->node_set)) held[a] = 1;
+  for (const DirichletCondition& d : problem.dirichlet)
+    if (d.fixed[0] || d.fixed[1] || d.fixed[2])
+      for (int a : mesh.node_set(d.node_set)) held[a] = 1;
+  const bool hinge = problem.hinge.has_value();
+  const Eigen::Vector3d n =
+      hinge ? Eigen::Vector3d(problem.hinge->axis_direction.normalized()) : Eigen::Vector3d::UnitZ();
+  const Eigen::Vector3d c = hinge ? problem.hinge->axis_point : Eigen::Vector3d::Zero();
+  const Eigen::Matrix3d R = hinge ? rotation(n, theta) : Eigen::Matrix3d::Identity();
+  std::vector<std::vector<int>> tets_of(mesh.num_nodes());
+  for (int e = 0; e < mesh.num_tets(); ++e)
+    for (int a : mesh.tets[e]) tets_of[a].push_back(e);
+  // Every tet around node a keeps at least kMinVolumeRatio of its reference volume.
+  constexpr double kMinVolumeRatio = 0.2;
+  auto around_valid = [&](int a) {
+    for (int e : tets_of[a]) {
+      const auto& t = mesh.tets[e];
+      Eigen::Matrix3d now;
+      for (int k = 0; k < 3; ++k) now.col(k) = x.col(t[k + 1]) - x.col(t[0]);
+      if (now.determinant() / 6.0 < kMinVolumeRatio * tet_volume(mesh.nodes, t)) return false;
+    }
+    return true;
+  };
+  int moved = 0;
+  for (const ContactCapsule& cap : problem.contacts) {
+    const bool carried = hinge && cap.moves_with_hinge;
+    for (int a : mesh.node_set(cap.node_set)) {
+      if (held[a]) continue;
+      const Eigen::Vector3d y = carried ? Eigen::Vector3d(c + R.transpose() * (x.col(a) - c))
+                                        : Eigen::Vector3d(x.col(a));
+      const Eigen::Vector3d p = closest_point_on_segment(cap.a, cap.b, y);
+      const double d = (y - p).norm();
+      const double target = std::max(cap.radius - keep_depth, 0.0);
+      if (d >= target || d == 0.0) continue;
+      const Eigen::Vector3d out = p + (y - p) * (target / d);
+      const Eigen::Vector3d from = x.col(a);
+      const Eigen::Vector3d to = carried ? Eigen::Vector3d(c + R * (out - c)) : out;
+      // A surface node pushed further than the thickness of its tets would turn them inside out:
+      // it goes only as far as they stay valid (halving the move up to four times), Newton
+      // takes the rest.
+      for (double share = 1.0; share > 0.05; share *= 0.5) {
+        x.col(a) = from + share * (to - from);
+        if (around_valid(a)) break;
+        x.col(a) = from;
+      }
+      if (x.col(a) != from) ++moved;
+    }
+  }
+  return moved;
+}
+
 }  // namespace prestretch::fe

@@ -53,6 +53,15 @@ struct Penetration {
 };
 Penetration max_penetration(const Problem& problem, const Eigen::Matrix3Xd& x, double theta);
 
+// Moves each candidate node that lies deeper than `keep_depth` (mm) inside its capsule at angle θ
+// along the capsule's normal to that depth, in place (nodes carried by the hinge or with a
+// prescribed component are left where they are): a start for Newton without the penalty forces of
+// a deep penetration, as where a displacement transferred from a coarser mesh (fe/transfer.hpp)
+// puts a rounder surface through a bone, while the shallow penetrations of a penalty equilibrium
+// stay. A node moves only as far as each tet around it keeps a fifth of its reference volume
+// (the move halved up to four times, else not made). Returns the number of nodes moved.
+int push_out_of_capsules(const Problem& problem, Eigen::Matrix3Xd& x, double theta, double keep_depth = 0.0);
+
 // Closest point of the segment a-b to y (a == b gives a sphere).
 Eigen::Vector3d closest_point_on_segment(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
                                          const Eigen::Vector3d& y, bool* interior = nullptr);
