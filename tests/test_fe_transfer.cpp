@@ -56,6 +56,16 @@ Eigen::Matrix3Xd linear_fields(const Mesh& mesh) {
   return u;
 }
 
+// A 4 × 4 mm slab of `thickness` (y from 0 up) in `layers`, its bottom nodes the candidates of a
+// rod along x with radius 2 whose surface reaches y = 0.5 at z = 0.
+Problem slab_on_rod(double thickness, int layers) {
+  Problem p;
+  p.mesh = box_mesh(Eigen::Vector3d(-2, 0, -2), Eigen::Vector3d(2, thickness, 2), 4, layers, 4);
+  p.mesh.node_sets["bottom"] = p.mesh.node_set("ymin");
+  p.contacts.push_back({"rod", Eigen::Vector3d(-3, -1.5, 0), Eigen::Vector3d(3, -1.5, 0), 2.0, false, "bottom", 100.0});
+  return p;
+}
+
 }  // namespace
 
 TEST(TransferDisplacement, LinearFieldsOfEachBodyAreTransferredExactly) {
@@ -178,10 +188,7 @@ TEST(PushOutOfCapsules, NodesInsideEndOnTheSurfaceAndOthersStay) {
 TEST(PushOutOfCapsules, AMoveThatWouldInvertATetIsShortened) {
   // A thin slab (0.2 mm) whose bottom nodes sit 0.5 mm deep in a capsule: moving them the whole
   // way would turn the slab inside out, so they move only part of it and every tet stays valid.
-  Problem p;
-  p.mesh = box_mesh(Eigen::Vector3d(-2, 0, -2), Eigen::Vector3d(2, 0.2, 2), 4, 1, 4);
-  p.mesh.node_sets["bottom"] = p.mesh.node_set("ymin");
-  p.contacts.push_back({"rod", Eigen::Vector3d(-3, -1.5, 0), Eigen::Vector3d(3, -1.5, 0), 2.0, false, "bottom", 100.0});
+  const Problem p = slab_on_rod(0.2, 1);
   Eigen::Matrix3Xd x = p.mesh.nodes;
   ASSERT_NEAR(max_penetration(p, x, 0.0).depth, 0.5, 1e-12);
   push_out_of_capsules(p, x, 0.0);
@@ -195,10 +202,7 @@ TEST(PushOutOfCapsules, AMoveThatWouldInvertATetIsShortened) {
 
 TEST(PushOutOfCapsules, ShallowPenetrationsStay) {
   // keep_depth: nodes deeper than it end at that depth, shallower ones stay where they are.
-  Problem p;
-  p.mesh = box_mesh(Eigen::Vector3d(-2, 0, -2), Eigen::Vector3d(2, 2, 2), 4, 2, 4);
-  p.mesh.node_sets["bottom"] = p.mesh.node_set("ymin");
-  p.contacts.push_back({"rod", Eigen::Vector3d(-3, -1.5, 0), Eigen::Vector3d(3, -1.5, 0), 2.0, false, "bottom", 100.0});
+  const Problem p = slab_on_rod(2.0, 2);
   Eigen::Matrix3Xd x = p.mesh.nodes;
   // Bottom nodes at z = 0 are 0.5 deep, at |z| = 1 about 0.197 deep.
   EXPECT_EQ(push_out_of_capsules(p, x, 0.0, 0.3), 5);   // the five nodes along z = 0
