@@ -884,9 +884,7 @@ ProtocolSummary run_protocol_once(const ArmModel& model, const Prestretch& prest
   out.wall_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   return out;
 }
-}  // namespace
 
-namespace {
 // run_protocol with the starts of mesh sequencing; `ends` receives the step end states of the
 // attempt reported.
 ProtocolSummary run_with_retries(const ArmModel& model, const Prestretch& prestretch,
