@@ -30,24 +30,24 @@ struct ArmArgs {
   bool quiet = false, verbose = false;
 };
 
-arm::ArmModel load_model(const ArmArgs& a) {
-  const bool exact_sections = arm::parse_arm_backend_options(a.options).exact_sections;
+// The backend's option string (the keys a study file's `spec` takes), parsed once, with the mesh
+// from --mesh or --msh.
+arm::ArmBackendOptions backend_options(const ArmArgs& a) {
+  arm::ArmBackendOptions o = arm::parse_arm_backend_options(a.options);
+  if (o.level != arm::MeshLevel::coarse || !o.mesh_file.empty())
+    throw std::invalid_argument("--options '" + a.options + "': give the mesh with --mesh or --msh");
   if (!a.msh.empty()) {
-    if (exact_sections)
+    if (o.exact_sections)
       throw std::invalid_argument("--options exact-sections applies to the built-in meshes, not to --msh " + a.msh);
-    return arm::read_arm(a.msh);   // throws naming the missing group
+    o.mesh_file = a.msh;
+  } else {
+    o.level = arm::parse_mesh_level(a.mesh);   // throws listing coarse|medium|fine
   }
-  arm::ArmOptions o;
-  o.level = arm::parse_mesh_level(a.mesh);          // throws listing coarse|medium|fine
-  o.exact_sections = exact_sections;
-  return arm::build_arm(o);
+  return o;
 }
 
-arm::ProtocolOptions protocol_options(const ArmArgs& a) {
-  // The backend's option string (the keys a study file's `spec` takes), then the flags.
-  const arm::ArmBackendOptions parsed = arm::parse_arm_backend_options(a.options);
-  if (parsed.level != arm::MeshLevel::coarse || !parsed.mesh_file.empty())
-    throw std::invalid_argument("--options '" + a.options + "': give the mesh with --mesh or --msh");
+// The protocol options of `parsed`, then the flags.
+arm::ProtocolOptions protocol_options(const ArmArgs& a, const arm::ArmBackendOptions& parsed) {
   arm::ProtocolOptions o = parsed.protocol;
   if (a.rtol > 0.0) o.solver.residual_tolerance = a.rtol;
   if (a.atol > 0.0) o.solver.absolute_residual_tolerance = a.atol;
@@ -63,8 +63,7 @@ arm::ProtocolOptions protocol_options(const ArmArgs& a) {
 
 void run_mesh(const ArmArgs& a) {
   if (a.out.empty()) throw std::invalid_argument("arm mesh: --out DIR is required");
-  if (a.msh.empty()) arm::parse_mesh_level(a.mesh);
-  const arm::ArmModel model = load_model(a);
+  const arm::ArmModel model = arm::load_arm(backend_options(a));
   arm::write_arm_files(model, a.out);   // VTU, bones, .msh, tet counts, model JSON
   std::cout << arm::tet_count_table(model) << "wrote " << a.out << "\n";
 }
@@ -73,9 +72,9 @@ void run_arm(const ArmArgs& a) {
   if (a.out.empty()) throw std::invalid_argument("arm run: --out result.json is required");
   if (a.prestretch.empty()) throw std::invalid_argument("arm run: --prestretch an=..,bi=..,ba=..,br=..,tr=.. is required");
   const arm::Prestretch pre = arm::parse_prestretch(a.prestretch);
-  if (a.msh.empty()) arm::parse_mesh_level(a.mesh);
-  const arm::ArmModel model = load_model(a);
-  const arm::ProtocolOptions options = protocol_options(a);
+  const arm::ArmBackendOptions parsed = backend_options(a);
+  const arm::ArmModel model = arm::load_arm(parsed);
+  const arm::ProtocolOptions options = protocol_options(a, parsed);
   arm::validate_prestretch(model, pre, options);   // before any solve
   if (!a.vtu.empty()) std::filesystem::create_directories(a.vtu);
   const arm::ProtocolSummary s = arm::run_protocol(model, pre, options, a.vtu);
@@ -90,9 +89,9 @@ void run_scenarios(const ArmArgs& a) {
   const arm::Prestretch pre = arm::parse_prestretch(a.prestretch);
   const std::vector<arm::ActivationScenario> seq =
       a.sequence == "table7" ? arm::table7_scenarios() : arm::read_scenarios(a.sequence);
-  if (a.msh.empty()) arm::parse_mesh_level(a.mesh);
-  const arm::ArmModel model = load_model(a);
-  const arm::ProtocolOptions options = protocol_options(a);
+  const arm::ArmBackendOptions parsed = backend_options(a);
+  const arm::ArmModel model = arm::load_arm(parsed);
+  const arm::ProtocolOptions options = protocol_options(a, parsed);
   arm::validate_prestretch(model, pre, options);
   const arm::ScenarioSummary s = arm::run_scenarios(model, pre, seq, options);
   doe::write_file_atomic(a.out, s.to_json().dump(2) + "\n");

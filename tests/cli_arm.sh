@@ -38,4 +38,8 @@ expect_error "--atol: Value -1 not in range" arm run --prestretch "$good,tr=0.3"
 sed 's/"biceps.insertion"/"biceps.ins"/' "$work/model/arm.msh" > "$work/bad.msh"
 expect_error "bad.msh: missing physical group 'biceps.insertion'" \
   arm run --prestretch "$good,tr=0.3" --msh "$work/bad.msh" --out "$work/result.json"
+expect_error "exact-sections applies to the built-in meshes, not to --msh" \
+  arm run --prestretch "$good,tr=0.3" --msh "$work/model/arm.msh" --options exact-sections --out "$work/result.json"
+expect_error "give the mesh with --mesh or --msh" \
+  arm run --prestretch "$good,tr=0.3" --options medium --out "$work/result.json"
 echo ok

@@ -105,16 +105,19 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
   return o;
 }
 
-ArmBackend::ArmBackend(ArmBackendOptions options) : options_(std::move(options)) {
-  if (!options_.mesh_file.empty()) {
-    model_ = read_arm(options_.mesh_file);
-  } else {
-    ArmOptions a;
-    a.level = options_.level;
-    a.exact_sections = options_.exact_sections;
-    model_ = build_arm(a);
+ArmModel load_arm(const ArmBackendOptions& options) {
+  if (!options.mesh_file.empty()) {
+    if (options.exact_sections)
+      throw std::invalid_argument("exact-sections applies to the built-in meshes, not to " + options.mesh_file);
+    return read_arm(options.mesh_file);   // throws naming the missing group
   }
+  ArmOptions a;
+  a.level = options.level;
+  a.exact_sections = options.exact_sections;
+  return build_arm(a);
 }
+
+ArmBackend::ArmBackend(ArmBackendOptions options) : options_(std::move(options)), model_(load_arm(options_)) {}
 
 std::string ArmBackend::name() const {
   if (!options_.mesh_file.empty()) return "arm:mesh=" + options_.mesh_file;

@@ -1,14 +1,15 @@
 #pragma once
 // Backend `arm`: the embedded FE elbow evaluates a design point (an, bi, ba, br, tr in
 // [0.05, 0.45], paper Table 5) by the protocol LS-1 … LS-7 (fe_backend/arm/protocol.hpp).
-// Options (the part after "arm:"), comma separated:
+// Options (the part after "arm:"), comma separated; parse_arm_backend_options' error lists them
+// all, docs/arm.md "Command line and backend" explains each. The common ones:
 //   coarse | medium | fine      mesh level (default coarse)
 //   mesh=FILE.msh               a user's segmented mesh instead (fe_backend/arm/arm_model.hpp)
-//   rtol=X                      Newton relative residual tolerance (default 1e-8)
-//   increments=N                initial increments per load step (default 4)
-//   contact_k=X                 penalty stiffness of bone contact, N/mm per node (default 100)
+//   atol=X                      Newton absolute residual tolerance, N (default 0.02)
+//   contact_k=X                 penalty stiffness of bone and muscle contact, N/mm per node (default 200)
 //   no-contact, no-bands        switch the bone contact / the elastic bands off
-// e.g. "arm:coarse", "arm:medium,rtol=1e-7", "arm:mesh=my_arm.msh".
+//   exact-sections              section polygons scaled to the PCSA (built-in meshes only)
+// e.g. "arm:coarse", "arm:medium,atol=0.015", "arm:mesh=my_arm.msh".
 #include <memory>
 #include <string>
 #include <string_view>
@@ -28,6 +29,11 @@ struct ArmBackendOptions {
 
 // Throws std::invalid_argument naming the bad option.
 ArmBackendOptions parse_arm_backend_options(std::string_view options);
+
+// The model the options name: read_arm(mesh_file), else build_arm at the level (with
+// exact_sections). Throws std::invalid_argument for exact_sections with a mesh file and for a
+// mesh file that lacks a group.
+ArmModel load_arm(const ArmBackendOptions& options);
 
 class ArmBackend final : public fe_backend::Backend {
  public:
