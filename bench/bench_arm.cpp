@@ -1,7 +1,7 @@
 // bench_arm [coarse|medium|fine ...] [--prestretch an=..,...] [--pieces N] [--held] [--reuse]
 //           [--max-hinge-step DEG] [--max-turn DEG] [--pt-decay D] [--crawl N] [--volumes nodal|patch] [--ls5-path]
 //           [--no-predictor] [--quadratic] [--no-tables] [--pt-sticky] [--no-line-search-retry] [--search]
-//           [--sequenced] [--verbose]
+//           [--sequenced] [--exact-sections] [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
 // solves, peak RSS, and the time per Newton iteration split into assembly, factorization and
@@ -24,7 +24,9 @@
 // (SolverOptions::retry_other_strategy = false). --search: free-hinge steps by the angle search
 // alone (ProtocolOptions::free_ramp and release_in_moment_mode off). --sequenced: mesh sequencing
 // (run_protocol_sequenced): the protocol on the coarse mesh first, each step here by Newton from
-// its equilibrium; the coarse run's time is in the protocol time.
+// its equilibrium; the coarse run's time is in the protocol time. --exact-sections: the mesh of
+// the level with ArmOptions::exact_sections (the coarse mesh of --sequenced stays plain, so
+// `coarse --exact-sections --sequenced` sequences between two meshes of the same topology).
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -50,7 +52,7 @@ int main(int argc, char** argv) {
   bool tables = arm::ProtocolOptions{}.solver.scatter_tables;
   bool sticky = arm::ProtocolOptions{}.solver.pseudo_transient_sticky;
   bool line_search_retry = arm::ProtocolOptions{}.solver.retry_other_strategy, search_only = false;
-  bool sequenced = false;
+  bool sequenced = false, exact_sections = false;
   fe::VolumeAveraging averaging = arm::ProtocolOptions{}.volume_averaging;
   int pieces = arm::ProtocolOptions{}.activation_pieces;
   double max_hinge_step_deg = arm::ProtocolOptions{}.solver.max_hinge_step * 180.0 / M_PI;
@@ -71,6 +73,7 @@ int main(int argc, char** argv) {
     else if (a == "--no-line-search-retry") line_search_retry = false;
     else if (a == "--search") search_only = true;
     else if (a == "--sequenced") sequenced = true;
+    else if (a == "--exact-sections") exact_sections = true;
     else if (a == "--reuse") reuse = true;
     else if (a == "--max-hinge-step" && i + 1 < argc) max_hinge_step_deg = std::atof(argv[++i]);
     else if (a == "--max-turn" && i + 1 < argc) max_turn_deg = std::atof(argv[++i]);
@@ -93,6 +96,7 @@ int main(int argc, char** argv) {
       const auto t0 = std::chrono::steady_clock::now();
       arm::ArmOptions o;
       o.level = arm::parse_mesh_level(level);
+      o.exact_sections = exact_sections;
       const arm::ArmModel model = arm::build_arm(o);
       const double build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       arm::ProtocolOptions po;
