@@ -1,5 +1,6 @@
 #include "fe_backend/fe/transfer.hpp"
 
+#include <algorithm>
 #include <limits>
 #include <stdexcept>
 #include <vector>
