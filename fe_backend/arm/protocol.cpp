@@ -763,9 +763,10 @@ void ArmSimulation::write_vtu(const std::string& directory, double time) {
 
 namespace {
 // Mesh sequencing (run_protocol_sequenced): the state a step starts from instead of the end of
-// the step before it (`here`), by step index (0: LS-1 … 5: LS-6), given the summary so far (M_E).
+// the step before it (`here`), by step index (0: LS-1 … 5: LS-6), given the summary so far (M_E)
+// and the running simulation's FE problem (its capsules).
 using StepStart = std::function<std::optional<ArmSimulation::Checkpoint>(
-    int step, const ProtocolSummary& so_far, const ArmSimulation::Checkpoint& here)>;
+    int step, const ProtocolSummary& so_far, const ArmSimulation::Checkpoint& here, const fe::Problem& problem)>;
 
 ProtocolSummary run_protocol_once(const ArmModel& model, const Prestretch& prestretch,
                                   const ProtocolOptions& options, const std::string& vtu_directory,
@@ -815,7 +816,7 @@ ProtocolSummary run_protocol_once(const ArmModel& model, const Prestretch& prest
   auto from_start = [&](int index, const std::function<StepRecord()>& step) {
     const ArmSimulation::Checkpoint previous = sim.checkpoint();
     const std::optional<ArmSimulation::Checkpoint> start =
-        start_at ? start_at(index, out, previous) : std::optional<ArmSimulation::Checkpoint>{};
+        start_at ? start_at(index, out, previous, sim.problem()) : std::optional<ArmSimulation::Checkpoint>{};
     if (!start) return step();
     sim.restore(*start);
     // The start is near this step's equilibrium, under the step's full loads: hold the hinge
@@ -980,11 +981,11 @@ ProtocolSummary run_protocol_sequenced(const ArmModel& model, const ArmModel& co
   std::vector<ArmSimulation::Checkpoint> coarse_ends;
   const ProtocolSummary on_coarse =
       run_with_retries(coarse, prestretch, on_coarse_options, "", nullptr, &coarse_ends);
-  const fe::Problem problem = arm_problem(model, options);   // its capsules
   StepStart start_at;
   if (on_coarse.converged)
     start_at = [&](int step, const ProtocolSummary& so_far,
-                   const ArmSimulation::Checkpoint& here) -> std::optional<ArmSimulation::Checkpoint> {
+                   const ArmSimulation::Checkpoint& here,
+                   const fe::Problem& problem) -> std::optional<ArmSimulation::Checkpoint> {
       if (step == 4) return std::nullopt;   // LS-5 has LS-3's loads and starts from LS-3's state
       // LS-6 follows LS-5, which ends in LS-3's equilibrium.
       ArmSimulation::Checkpoint c =
