@@ -14,13 +14,24 @@ namespace prestretch::fe_backend {
 namespace {
 constexpr const char* kValidSchemes =
     "valid backends: analytic:ishigami, analytic:sobol-g:a=A1,A2,..., analytic:friedman, "
-    "analytic:elbow-line, arm[:coarse|medium|fine[,OPTIONS]], model:FILE.json, batch:'PROGRAM ARGS {in} {out}', batch:sh:'SCRIPT {in} {out}'";
+    "analytic:elbow-line[:fibre-frame=mesh|unstretched], arm[:coarse|medium|fine[,OPTIONS]], model:FILE.json, batch:'PROGRAM ARGS {in} {out}', batch:sh:'SCRIPT {in} {out}'";
 }
 
 std::unique_ptr<Backend> make_backend(std::string_view spec) {
   const std::string s(spec);
   try {
     if (spec == "analytic:elbow-line") return std::make_unique<arm::LineOfActionBackend>();
+    if (spec.starts_with("analytic:elbow-line:")) {
+      const std::string_view option = spec.substr(20);
+      if (!option.starts_with("fibre-frame="))
+        throw std::invalid_argument("unknown option '" + std::string(option) +
+                                    "' (analytic:elbow-line takes fibre-frame=mesh|unstretched)");
+      const auto frame = fe::parse_fibre_frame(option.substr(12));
+      if (!frame)
+        throw std::invalid_argument("fibre-frame must be mesh or unstretched, not '" +
+                                    std::string(option.substr(12)) + "'");
+      return std::make_unique<arm::LineOfActionBackend>(*frame);
+    }
     if (spec == "arm") return arm::make_arm_backend("");
     if (spec.starts_with("arm:")) return arm::make_arm_backend(spec.substr(4));
     if (spec.starts_with("analytic:")) return std::make_unique<AnalyticBackend>(parse_analytic_spec(spec.substr(9)));

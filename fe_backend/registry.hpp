@@ -11,7 +11,8 @@ namespace prestretch::fe_backend {
 
 // Backend specs accepted on every evaluating subcommand:
 //   analytic:ishigami | analytic:sobol-g:a=0,1,4.5,9,99 | analytic:friedman
-//   analytic:elbow-line        the line-of-action elbow (fe_backend/arm/line_of_action.hpp)
+//   analytic:elbow-line        the line-of-action elbow (fe_backend/arm/line_of_action.hpp);
+//                              :fibre-frame=unstretched takes the fibre law in that frame
 //   arm[:OPTIONS]              the embedded FE elbow, e.g. arm:coarse (fe_backend/arm/arm_backend.hpp)
 //   model:FILE.json            a fitted surrogate
 //   batch:'CMD {in} {out}'     a program run once over a CSV of points

@@ -82,3 +82,18 @@ TEST(ArmBackendOptions, BadItemsAreNamed) {
   EXPECT_NE(error_of("speed=3").find("unknown option 'speed=3'"), std::string::npos);
   EXPECT_NE(error_of("huge").find("huge"), std::string::npos);
 }
+
+TEST(ArmBackendOptions, FibreFrameReachesEveryRegionAndTheName) {
+  namespace fe = prestretch::fe;
+  EXPECT_EQ(parse_arm_backend_options("coarse").protocol.fibre_frame, fe::FibreStressFrame::mesh);
+  const ArmBackendOptions o = parse_arm_backend_options("coarse,fibre-frame=unstretched");
+  EXPECT_EQ(o.protocol.fibre_frame, fe::FibreStressFrame::unstretched);
+  const fe::Problem p = arm_problem(load_arm(o), o.protocol);
+  ASSERT_EQ(p.regions.size(), 25u);   // five muscles, five parts each
+  for (const auto& r : p.regions) EXPECT_EQ(r.material.fibre_frame, fe::FibreStressFrame::unstretched) << r.name;
+  // The frame changes the model, so it is part of the backend's name.
+  EXPECT_EQ(ArmBackend(o).name(), "arm:coarse,fibre-frame=unstretched");
+  EXPECT_EQ(ArmBackend(parse_arm_backend_options("coarse,fibre-frame=mesh")).name(), "arm:coarse");
+  EXPECT_NE(error_of("fibre-frame=cauchy").find("fibre-frame must be mesh or unstretched, not 'cauchy'"),
+            std::string::npos);
+}

@@ -106,8 +106,11 @@ double ref_energy(const fe::MaterialParameters& p, const Matrix3d& C, const Vect
   if (with_volume) W += 0.5 * p.k * (J - 1.0) * (J - 1.0);
   const double lC = std::sqrt(a0.dot(C * a0));
   const double eps = load.prestretch;
+  // In the unstretched-fibre frame the law's S^ff is pushed to the mesh by ((λ + ε) / λ)².
+  const bool unstretched = p.fibre_frame == fe::FibreStressFrame::unstretched;
   auto integrand = [&](double l) {
-    return (ref_passive(p, l + eps) + p.gamma * load.activation * ref_active(p, l + eps)) * l;
+    const double push = unstretched ? (l + eps) * (l + eps) / (l * l) : 1.0;
+    return push * (ref_passive(p, l + eps) + p.gamma * load.activation * ref_active(p, l + eps)) * l;
   };
   W += integrate(integrand, 1.0, lC, {1.0 - eps, p.lambda_opt - eps});
   return W;
@@ -186,7 +189,7 @@ std::vector<Case> branch_cases() {
   const auto m = fe::MaterialParameters::muscle();
   const auto t = fe::MaterialParameters::tendon();
   const auto z = fe::MaterialParameters::transition();
-  return {
+  std::vector<Case> cases{
       {"muscle_compressed_fibre", m, 0.85, 0.0, 1.0},          // λ_s < 1: passive off, active on
       {"muscle_compressed_prestretched", m, 0.93, 0.05, 0.7},  // λ_s < 1 with ε_pre
       {"muscle_ascending", m, 1.12, 0.0, 1.0},
@@ -201,6 +204,15 @@ std::vector<Case> branch_cases() {
       {"transition_descending", z, 1.38, 0.2, 1.0},
       {"transition_compressed", z, 0.9, 0.0, 1.0},
   };
+  // Every branch again with the law taken in the fibre's unstretched frame.
+  const std::size_t n = cases.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    Case c = cases[i];
+    c.name += "_unstretched_frame";
+    c.params.fibre_frame = fe::FibreStressFrame::unstretched;
+    cases.push_back(c);
+  }
+  return cases;
 }
 
 double max_abs(const Eigen::MatrixXd& A) { return A.cwiseAbs().maxCoeff(); }
@@ -283,8 +295,13 @@ TEST(FeMaterial, FibreStateReportsTheBranchValues) {
     const fe::FibreState s = fe::fibre_state(c.params, F.transpose() * F, a0, {c.prestretch, c.activation});
     EXPECT_NEAR(s.lambda_C, c.lambda_s - c.prestretch, 1e-14) << c.name;
     EXPECT_NEAR(s.lambda_s, c.lambda_s, 1e-14) << c.name;
-    EXPECT_NEAR(s.S_passive, ref_passive(c.params, c.lambda_s), 1e-13 * (1 + std::abs(s.S_passive))) << c.name;
-    EXPECT_NEAR(s.S_active, c.params.gamma * c.activation * ref_active(c.params, c.lambda_s), 1e-15) << c.name;
+    const double lC = c.lambda_s - c.prestretch;
+    const double push =
+        c.params.fibre_frame == fe::FibreStressFrame::unstretched ? c.lambda_s * c.lambda_s / (lC * lC) : 1.0;
+    EXPECT_NEAR(s.S_passive, push * ref_passive(c.params, c.lambda_s), 1e-13 * (1 + std::abs(s.S_passive))) << c.name;
+    EXPECT_NEAR(s.S_active, push * c.params.gamma * c.activation * ref_active(c.params, c.lambda_s), 1e-15) << c.name;
+    EXPECT_NEAR(fe::fibre_stress(c.params, lC, {c.prestretch, c.activation}), s.S_passive + s.S_active,
+                1e-13 * (1 + std::abs(s.S_passive))) << c.name;
     if (c.lambda_s < 1.0) EXPECT_EQ(s.S_passive, 0.0) << c.name;
   }
 }
@@ -325,6 +342,35 @@ TEST(FeMaterial, ActiveStressAtOptimalStretch) {
   // The ascending and descending limbs: at λ_opt (1 ± ΔW) the exponent is −1.
   EXPECT_NEAR(fe::active_fibre_stress(p, 1.3 * 0.85), 0.3 / std::pow(1.3 * 0.85, 2) * std::exp(-1.0), 1e-15);
   EXPECT_NEAR(fe::active_fibre_stress(p, 1.3 * 1.16), 0.3 / std::pow(1.3 * 1.16, 2) * std::exp(-1.0), 1e-15);
+}
+
+// σ_max is the Cauchy stress at λ_opt (paper, after eq. 5) only in the unstretched frame: there
+// the Cauchy stress along the fibre, λ_C² S^ff / J of the fibre term, is λ_s² S^ff(λ_s) = σ_max
+// however λ_s = 1.3 splits into stretch and pre-stretch; read in the mesh frame it is
+// λ_C² · 0.3 / 1.69.
+TEST(FeMaterial, UnstretchedFrameMakesSigmaMaxTheCauchyStressAtOptimalStretch) {
+  fe::MaterialParameters fibre_only = fe::MaterialParameters::muscle();
+  fibre_only.C1 = fibre_only.C2 = fibre_only.C3 = 0.0;
+  for (double lC : {1.0, 1.1, 0.9}) {
+    const double eps = 1.3 - lC;
+    // Isochoric uniaxial stretch λ_C along e3: J = 1, so σ_33 = λ_C² S_33.
+    const Matrix3d C = Vector3d(1.0 / lC, 1.0 / lC, lC * lC).asDiagonal();
+    fibre_only.fibre_frame = fe::FibreStressFrame::mesh;
+    const double S_mesh = fe::deviatoric_stress(fibre_only, C, Vector3d::UnitZ(), {eps, 1.0})(2, 2);
+    EXPECT_NEAR(lC * lC * S_mesh, lC * lC * 0.3 / 1.69, 1e-15) << lC;
+    fibre_only.fibre_frame = fe::FibreStressFrame::unstretched;
+    const double S_fibre = fe::deviatoric_stress(fibre_only, C, Vector3d::UnitZ(), {eps, 1.0})(2, 2);
+    EXPECT_NEAR(lC * lC * S_fibre, 0.3, 1e-14) << lC;
+  }
+  // Without pre-stretch the two frames coincide.
+  fibre_only.C3 = 2e-5;
+  const Matrix3d C = Vector3d(1.0, 1.0, 1.44).asDiagonal();
+  fibre_only.fibre_frame = fe::FibreStressFrame::mesh;
+  const auto a = fe::deviatoric_stress_tangent(fibre_only, C, Vector3d::UnitZ(), {0.0, 0.6});
+  fibre_only.fibre_frame = fe::FibreStressFrame::unstretched;
+  const auto b = fe::deviatoric_stress_tangent(fibre_only, C, Vector3d::UnitZ(), {0.0, 0.6});
+  EXPECT_LE(max_abs(a.S - b.S), 1e-15);
+  EXPECT_LE(max_abs(a.tangent - b.tangent), 1e-14);
 }
 
 TEST(FeMaterial, PassiveStressClosedForm) {

@@ -2,6 +2,7 @@
 // gives one error naming the file, line and key.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <string>
 #include <utility>
 
@@ -105,6 +106,33 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   ASSERT_TRUE(s.converged) << s.report();
   // Total reaction balances the applied traction: 0.01 MPa on 2 x 2 mm².
   EXPECT_NEAR(s.steps[0].reaction_force.at("xmin").x(), -0.04, 1e-9);
+}
+
+// A bar held at both ends with a pre-stretched fibre along it stays undeformed (the fibre stress
+// is uniform and puts no traction on the sides), so the end reaction is the fibre term's S^ff
+// times the section: eq. 4 at λ_s = 1 + ε in the mesh frame, (1 + ε)² times that in the
+// unstretched one (λ_C = 1).
+TEST(FeProblemFile, FibreFrameSetsTheHeldBarsReaction) {
+  const double eps = 0.04;
+  const auto t = MaterialParameters::tendon();
+  const double S = t.C3 * (std::pow(1.0 + eps, t.C4) - 1.0) / ((1.0 + eps) * (1.0 + eps));
+  std::string held = replace(kValid, "[[traction]]\nset = \"xmax\"\ntraction = [0.01, 0.0, 0.0]\n",
+                             "[[dirichlet]]\nset = \"xmax\"\n");
+  held = replace(held, "prestretch = 0.01", "prestretch = 0.04");
+  for (const char* frame : {"mesh", "unstretched"}) {
+    const std::string text = replace(held, "C1 = 0.05", std::string("C1 = 0.05\nfibre_frame = \"") + frame + "\"");
+    const ProblemFile f = parse_problem(text, "p.toml");
+    const bool unstretched = std::string(frame) == "unstretched";
+    EXPECT_EQ(f.problem.regions[0].material.fibre_frame,
+              unstretched ? FibreStressFrame::unstretched : FibreStressFrame::mesh);
+    const SolveSummary s = solve(f.problem, f.options);
+    ASSERT_TRUE(s.converged) << s.report();
+    const double expected = 4.0 * S * (unstretched ? (1.0 + eps) * (1.0 + eps) : 1.0);   // 2 x 2 mm²
+    EXPECT_NEAR(std::abs(s.steps[0].reaction_force.at("xmin").x()), expected, 1e-9 * expected) << frame;
+  }
+  EXPECT_NE(error_of(replace(kValid, "C1 = 0.05", "C1 = 0.05\nfibre_frame = \"cauchy\""))
+                .find("fibre_frame must be \"mesh\" or \"unstretched\", not \"cauchy\""),
+            std::string::npos);
 }
 
 TEST(FeProblemFile, UnknownKeyNamesKeyAndLine) {

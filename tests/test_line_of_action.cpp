@@ -74,6 +74,57 @@ TEST(LineOfAction, Physiology) {
   EXPECT_GT(r.steps[5].muscle_force_N[4], r.steps[2].muscle_force_N[4]);
 }
 
+// In the unstretched frame the passive force of a fibre at Θ_ini (λ_C = 1, λ_s = 1 + ε) is its
+// Cauchy stress times PCSA, C3 ((1 + ε)^C4 − 1) PCSA (eq. 4 times λ_s²), so M_E is that sum of
+// forces times moment arms; in the mesh frame it is eq. 4 itself, smaller by λ_s².
+TEST(LineOfAction, UnstretchedFrameElbowMomentIsTheCauchyForcesMoment) {
+  const auto g = ElbowGeometry::standard();
+  for (auto frame : {fe::FibreStressFrame::mesh, fe::FibreStressFrame::unstretched}) {
+    auto p = fe::MaterialParameters::muscle();
+    p.fibre_frame = frame;
+    double expected = 0.0;
+    for (std::size_t m = 0; m < g.muscles.size(); ++m) {
+      const double ls = 1.0 + kPaperOptimum[m];
+      const double cauchy = p.C3 * (std::pow(ls, p.C4) - 1.0);
+      const double force = g.muscles[m].pcsa_mm2 * (frame == fe::FibreStressFrame::mesh ? cauchy / (ls * ls) : cauchy);
+      expected += force * g.length_rate(m, rad(g.theta_ini_deg));
+    }
+    EXPECT_NEAR(run_protocol(g, kPaperOptimum, p).elbow_moment_Nmm, expected, 1e-9 * std::abs(expected))
+        << fe::to_string(frame);
+  }
+}
+
+// DESIGN.md's plausibility numbers for the line-of-action elbow at the paper's optimum (Θ_Ex ≈ −20°,
+// Θ_Fl ≈ 96°, M_E ≈ 970 N·mm, r ≈ 0.30; r about 0.15-0.70 over the box) are met by the
+// unstretched frame: M_E within 5 %, where the mesh frame gives less than half of it.
+TEST(LineOfAction, UnstretchedFrameMeetsTheDesignPlausibilityNumbers) {
+  const auto g = ElbowGeometry::standard();
+  auto p = fe::MaterialParameters::muscle();
+  const auto mesh = run_protocol(g, kPaperOptimum, p);
+  p.fibre_frame = fe::FibreStressFrame::unstretched;
+  const auto fibre = run_protocol(g, kPaperOptimum, p);
+  EXPECT_NEAR(fibre.elbow_moment_Nmm, 970.0, 0.05 * 970.0);
+  EXPECT_LT(mesh.elbow_moment_Nmm, 0.5 * 970.0);
+  EXPECT_NEAR(fibre.theta_fl, 96.0, 5.0);
+  EXPECT_NEAR(fibre.r, 0.30, 0.03);
+  // Both directions move farther than in the mesh frame: the active forces grow by λ_s².
+  EXPECT_GT(fibre.theta_fl, mesh.theta_fl + 5.0);
+  EXPECT_LT(fibre.theta_ex, mesh.theta_ex);
+  // Through the registry.
+  auto backend = fe_backend::make_backend("analytic:elbow-line:fibre-frame=unstretched");
+  EXPECT_EQ(backend->name(), "analytic:elbow-line:fibre-frame=unstretched");
+  const auto e = backend->evaluate({{"an", 0.41137}, {"bi", 0.1574}, {"ba", 0.35413}, {"br", 0.19412}, {"tr", 0.4252}});
+  ASSERT_EQ(e.status, fe_backend::Status::ok) << e.message;
+  EXPECT_EQ(e.responses.at("r"), fibre.r);
+  try {
+    fe_backend::make_backend("analytic:elbow-line:fibre-frame=cauchy");
+    ADD_FAILURE() << "no error";
+  } catch (const std::invalid_argument& ex) {
+    EXPECT_NE(std::string(ex.what()).find("mesh or unstretched, not 'cauchy'"), std::string::npos) << ex.what();
+  }
+  EXPECT_THROW(fe_backend::make_backend("analytic:elbow-line:frame=mesh"), std::invalid_argument);
+}
+
 TEST(LineOfAction, BackendRangeContainsTheTarget) {
   LineOfActionBackend backend;
   ASSERT_EQ(backend.variables().size(), 5u);

@@ -49,6 +49,11 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       else o.level = parse_mesh_level(key);   // throws listing coarse|medium|fine
     } else if (key == "mesh") {
       o.mesh_file = value;
+    } else if (key == "fibre-frame") {
+      const auto frame = fe::parse_fibre_frame(value);
+      if (!frame)
+        throw std::invalid_argument("arm backend: fibre-frame must be mesh or unstretched, not '" + value + "'");
+      o.protocol.fibre_frame = *frame;
     } else if (key == "rtol") {
       o.protocol.solver.residual_tolerance = number(key, value);
       if (!(o.protocol.solver.residual_tolerance >= 0))
@@ -95,8 +100,8 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
     } else {
       throw std::invalid_argument("arm backend: unknown option '" + item +
                                   "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, pieces=, increments=, contact_k=, "
-                                  "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, pt_decay=, crawl=, volumes=nodal|patch, no-contact, no-bands, "
-                                  "no-muscle-contact, ls5-path, no-predictor, quadratic, retry-from-last, exact-sections)");
+                                  "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, pt_decay=, crawl=, volumes=nodal|patch, "
+                                  "fibre-frame=mesh|unstretched, no-contact, no-bands, no-muscle-contact, ls5-path, no-predictor, quadratic, retry-from-last, exact-sections)");
     }
     if (end >= s.size()) break;
   }
@@ -120,8 +125,11 @@ ArmModel load_arm(const ArmBackendOptions& options) {
 ArmBackend::ArmBackend(ArmBackendOptions options) : options_(std::move(options)), model_(load_arm(options_)) {}
 
 std::string ArmBackend::name() const {
-  if (!options_.mesh_file.empty()) return "arm:mesh=" + options_.mesh_file;
-  return std::string("arm:") + to_string(options_.level) + (options_.exact_sections ? ",exact-sections" : "");
+  const std::string frame = options_.protocol.fibre_frame == fe::FibreStressFrame::mesh
+                                ? ""
+                                : std::string(",fibre-frame=") + fe::to_string(options_.protocol.fibre_frame);
+  if (!options_.mesh_file.empty()) return "arm:mesh=" + options_.mesh_file + frame;
+  return std::string("arm:") + to_string(options_.level) + (options_.exact_sections ? ",exact-sections" : "") + frame;
 }
 
 std::vector<doe::Variable> ArmBackend::variables() const {

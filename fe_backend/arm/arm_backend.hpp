@@ -9,6 +9,7 @@
 //   contact_k=X                 penalty stiffness of bone and muscle contact, N/mm per node (default 200)
 //   no-contact, no-bands        switch the bone contact / the elastic bands off
 //   exact-sections              section polygons scaled to the PCSA (built-in meshes only)
+//   fibre-frame=mesh|unstretched the configuration of the fibre law's S^ff (fe::FibreStressFrame)
 // e.g. "arm:coarse", "arm:medium,atol=0.015", "arm:mesh=my_arm.msh".
 #include <memory>
 #include <string>

@@ -79,16 +79,14 @@ double ElbowGeometry::length_rate(std::size_t m, double theta) const {
 }
 
 namespace {
-// Force (N) of muscle m at θ: the fibre's first Piola stress λ_C S^ff times its reference area.
+// Force (N) of muscle m at θ: the fibre's first Piola stress λ_C S^ff (S^ff in the mesh frame,
+// as the FE arm's insertions transmit it) times its reference area.
 double muscle_force(const ElbowGeometry& g, std::size_t m, double prestretch,
                     const fe::MaterialParameters& p, double activation, double theta) {
   const auto& mu = g.muscles[m];
   const double lambda_C =
       1.0 + (g.length(m, theta) - g.length(m, rad(g.theta_ini_deg))) / mu.fibre_length_mm;
-  const double lambda_s = lambda_C + prestretch;
-  const double S_ff = fe::passive_fibre_stress(p, lambda_s) +
-                      p.gamma * activation * fe::active_fibre_stress(p, lambda_s);
-  return mu.pcsa_mm2 * lambda_C * S_ff;
+  return mu.pcsa_mm2 * lambda_C * fe::fibre_stress(p, lambda_C, {prestretch, activation});
 }
 
 std::vector<double> role_activation(const ElbowGeometry& g, MuscleRole role) {
@@ -169,7 +167,15 @@ fe_backend::NamedValues ProtocolResult::responses() const {
   return out;
 }
 
-LineOfActionBackend::LineOfActionBackend() : geometry_(ElbowGeometry::standard()) {}
+LineOfActionBackend::LineOfActionBackend(fe::FibreStressFrame frame)
+    : geometry_(ElbowGeometry::standard()), muscle_(fe::MaterialParameters::muscle()) {
+  muscle_.fibre_frame = frame;
+}
+
+std::string LineOfActionBackend::name() const {
+  if (muscle_.fibre_frame == fe::FibreStressFrame::mesh) return "analytic:elbow-line";
+  return std::string("analytic:elbow-line:fibre-frame=") + fe::to_string(muscle_.fibre_frame);
+}
 
 std::vector<doe::Variable> LineOfActionBackend::variables() const {
   std::vector<doe::Variable> v;
@@ -195,7 +201,7 @@ fe_backend::Evaluation LineOfActionBackend::evaluate(const fe_backend::NamedValu
     prestretch.push_back(it->second);
   }
   try {
-    const auto result = run_protocol(geometry_, prestretch);
+    const auto result = run_protocol(geometry_, prestretch, muscle_);
     e.responses = result.responses();
     for (const auto& s : result.steps) {
       nlohmann::json step{{"name", s.name}, {"theta", s.theta_deg}};

@@ -75,16 +75,19 @@ double elbow_moment(const ElbowGeometry& geometry, const std::vector<double>& pr
                     double theta_rad, double applied_moment_Nmm, bool gravity);
 
 // Backend "analytic:elbow-line": variables an, bi, ba, br, tr in [0.05, 0.45] (paper Table 5).
+// "analytic:elbow-line:fibre-frame=unstretched" takes the fibre law in the fibre's unstretched
+// frame (fe::FibreStressFrame; docs/arm.md "The fibre law's frame").
 class LineOfActionBackend final : public fe_backend::Backend {
  public:
-  LineOfActionBackend();
-  std::string name() const override { return "analytic:elbow-line"; }
+  explicit LineOfActionBackend(fe::FibreStressFrame frame = fe::FibreStressFrame::mesh);
+  std::string name() const override;
   std::vector<doe::Variable> variables() const override;
   std::vector<std::string> responses() const override;
   fe_backend::Evaluation evaluate(const fe_backend::NamedValues& point) override;
 
  private:
   ElbowGeometry geometry_;
+  fe::MaterialParameters muscle_;
 };
 
 }  // namespace prestretch::arm

@@ -276,6 +276,7 @@ fe::Problem arm_problem(const ArmModel& model, const ProtocolOptions& options) {
       r.material = sp == "belly" ? fe::MaterialParameters::muscle()
                    : sp.rfind("transition", 0) == 0 ? fe::MaterialParameters::transition()
                                                     : fe::MaterialParameters::tendon();
+      r.material.fibre_frame = options.fibre_frame;
       p.regions.push_back(r);
     }
   for (const std::string& name : mesh.region_names)

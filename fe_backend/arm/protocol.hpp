@@ -41,6 +41,11 @@ struct ProtocolOptions {
   // Nodal: the DOE and calibration were computed with it, and over the 16-point robustness sample
   // patches converged at 15 points of 16 with more Newton iterations (docs/arm.md).
   fe::VolumeAveraging volume_averaging = fe::VolumeAveraging::nodal;
+  // The configuration the fibre law's S^ff(λ_s) belongs to, for every region (fe/material.hpp).
+  // mesh reads eqs. 4-5 literally; unstretched makes σ_max the Cauchy stress at λ_opt, which
+  // reproduces DESIGN.md's plausibility numbers with the line-of-action yardstick (docs/arm.md
+  // "The fibre law's frame").
+  fe::FibreStressFrame fibre_frame = fe::FibreStressFrame::mesh;
   Eigen::Vector3d gravity{0.0, -9810.0, 0.0};    // mm/s²: humerus vertical, gravity along −y
   // Penalty contact with the bone capsules: k_c per node (N/mm). The penetration is f/k_c. With
   // the belly section kept to the transition zones (docs/arm_geometry.md) the brachialis wraps

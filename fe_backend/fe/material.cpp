@@ -44,6 +44,18 @@ double fibre_stretch(const Eigen::Matrix3d& C, const Eigen::Vector3d& a0) {
   return std::sqrt(a0.dot(C * a0));
 }
 
+// The push-forward of S^ff from the fibre's unstretched configuration to the mesh's, (λ_s/λ_C)²
+// (material.hpp), and its derivative in λ_C at fixed ε_pre: −2 ε_pre λ_s / λ_C³.
+double frame_factor(const MaterialParameters& p, double lC, double ls) {
+  if (p.fibre_frame == FibreStressFrame::mesh) return 1.0;
+  const double q = ls / lC;
+  return q * q;
+}
+double frame_factor_slope(const MaterialParameters& p, double lC, double ls) {
+  if (p.fibre_frame == FibreStressFrame::mesh) return 0.0;
+  return -2.0 * (ls - lC) * ls / (lC * lC * lC);
+}
+
 // d/dλ_s of the scalar passive law C3 (λ^C4 - 1) / λ^2 (λ >= 1).
 double passive_fibre_slope(const MaterialParameters& p, double l) {
   if (l < 1.0) return 0.0;
@@ -72,6 +84,16 @@ void require(bool ok, const char* field, double value, const char* what) {
 }
 
 }  // namespace
+
+const char* to_string(FibreStressFrame frame) {
+  return frame == FibreStressFrame::mesh ? "mesh" : "unstretched";
+}
+
+std::optional<FibreStressFrame> parse_fibre_frame(std::string_view name) {
+  if (name == "mesh") return FibreStressFrame::mesh;
+  if (name == "unstretched") return FibreStressFrame::unstretched;
+  return std::nullopt;
+}
 
 MaterialParameters MaterialParameters::muscle() { return MaterialParameters{}; }
 
@@ -139,8 +161,9 @@ FibreState fibre_state(const MaterialParameters& p, const Eigen::Matrix3d& C,
   FibreState s;
   s.lambda_C = fibre_stretch(C, a0);
   s.lambda_s = s.lambda_C + load.prestretch;
-  s.S_passive = passive_fibre_stress(p, s.lambda_s);
-  s.S_active = p.gamma * load.activation * active_fibre_stress(p, s.lambda_s);
+  const double frame = frame_factor(p, s.lambda_C, s.lambda_s);
+  s.S_passive = frame * passive_fibre_stress(p, s.lambda_s);
+  s.S_active = frame * p.gamma * load.activation * active_fibre_stress(p, s.lambda_s);
   return s;
 }
 
@@ -166,7 +189,7 @@ struct Isochoric {
   }
 };
 
-// The fibre law's scalar s(λ_s) in S_f = s M (passive + γ α active) at the current stretch.
+// The law's own scalar s(λ_s) (passive + γ α active), before the frame factor.
 double fibre_scalar(const MaterialParameters& p, double ls, double ga) {
   double s = passive_fibre_stress(p, ls);
   if (ga != 0.0) s += ga * active_fibre_stress(p, ls);
@@ -175,10 +198,17 @@ double fibre_scalar(const MaterialParameters& p, double ls, double ga) {
 
 }  // namespace
 
+double fibre_stress(const MaterialParameters& p, double lambda_C, const FibreLoad& load) {
+  const double ls = lambda_C + load.prestretch;
+  const double s = fibre_scalar(p, ls, p.gamma * load.activation);
+  if (p.fibre_frame == FibreStressFrame::mesh) return s;
+  return frame_factor(p, lambda_C, ls) * s;
+}
+
 Eigen::Matrix3d deviatoric_stress(const MaterialParameters& p, const Eigen::Matrix3d& C,
                                   const Eigen::Vector3d& a0, const FibreLoad& load) {
   Eigen::Matrix3d S = Isochoric(p, C).stress(C);
-  const double s = fibre_scalar(p, fibre_stretch(C, a0) + load.prestretch, p.gamma * load.activation);
+  const double s = fibre_stress(p, fibre_stretch(C, a0), load);
   if (s != 0.0) {
     const Eigen::Matrix3d M = a0 * a0.transpose();   // formed first, as in the tangent's S
     S += s * M;
@@ -206,13 +236,16 @@ StressTangent deviatoric_stress_tangent(const MaterialParameters& p, const Eigen
   out.tangent = 2.0 * (outer(I, dB1) + outer(C, dB2) + outer(Ci, dB3)) + 2.0 * iso.B2 * sym_product(I) -
                 2.0 * iso.B3 * sym_product(Ci);
 
-  // Fibre terms S_f = s(λ_s) M with ∂λ_C/∂C = M / (2 λ_C): ℂ_f = s'(λ_s) / λ_C M ⊗ M.
+  // Fibre terms S_f = s_m(λ_C) M, s_m = h s(λ_s) with h the frame factor, and
+  // ∂λ_C/∂C = M / (2 λ_C): ℂ_f = s_m'(λ_C) / λ_C M ⊗ M, s_m' = h' s + h s'.
   const double lC = fibre_stretch(C, a0);
   const double ls = lC + load.prestretch;
   const double ga = p.gamma * load.activation;
-  const double s = fibre_scalar(p, ls, ga);
+  const double s = fibre_stress(p, lC, load);
   double ds = passive_fibre_slope(p, ls);
   if (ga != 0.0) ds += ga * active_fibre_slope(p, ls);
+  if (p.fibre_frame != FibreStressFrame::mesh)
+    ds = frame_factor_slope(p, lC, ls) * fibre_scalar(p, ls, ga) + frame_factor(p, lC, ls) * ds;
   if (s != 0.0 || ds != 0.0) {
     const Eigen::Matrix3d M = a0 * a0.transpose();
     out.S += s * M;

@@ -10,11 +10,29 @@
 //   S_act = σ_max / λ_s^2 exp(-|(λ_s/λ_opt - 1)/ΔW|^ν) M             (paper eq. 5)
 //   λ_s = λ_C + ε_pre (paper eq. 9: the design pre-stretch is an offset on the current stretch)
 //
+// Which configuration S^ff(λ_s) of eqs. 4-5 belongs to is a choice (FibreStressFrame): read
+// literally it is the stress of the meshed configuration, so the Cauchy stress along a fibre at
+// λ_C = 1 is S^ff itself (0.178 MPa at λ_s = λ_opt); taken in the fibre's own unstretched
+// configuration, it is pushed to the mesh's by (λ_s/λ_C)², and the Cauchy stress along the fibre is
+// λ_s² S^ff(λ_s): σ_max at λ_opt, as the paper (after eq. 5) and DESIGN.md define σ_max.
+//
 // Every fibre term depends on λ_C alone, so the law has a potential and ℂ is symmetric.
 // Units: MPa.
+#include <optional>
+#include <string_view>
+
 #include <Eigen/Dense>
 
 namespace prestretch::fe {
+
+// The configuration the fibre law's second Piola-Kirchhoff stress S^ff(λ_s) refers to.
+enum class FibreStressFrame {
+  mesh,          // the meshed (reference) configuration: S_f = S^ff(λ_s) M
+  unstretched,   // the fibre's stress-free configuration: S_f = (λ_s / λ_C)² S^ff(λ_s) M
+};
+
+const char* to_string(FibreStressFrame frame);                         // "mesh", "unstretched"
+std::optional<FibreStressFrame> parse_fibre_frame(std::string_view name);
 
 struct MaterialParameters {
   double C1 = 7e-3;          // MPa
@@ -27,6 +45,7 @@ struct MaterialParameters {
   double dW_asc = 0.15, nu_asc = 2.0;   // ascending limb (λ_s <= λ_opt)
   double dW_dsc = 0.16, nu_dsc = 6.0;   // descending limb
   double gamma = 1.0;        // muscle volume fraction: 1 muscle, 0 tendon
+  FibreStressFrame fibre_frame = FibreStressFrame::mesh;
 
   // Paper Table 2. Tendon and transition zone get the muscle's k/μ ratio (≈ 468): k ≈ 72 MPa.
   static MaterialParameters muscle();
@@ -55,8 +74,8 @@ struct StressTangent {
 struct FibreState {
   double lambda_C = 1.0;     // current fibre stretch sqrt(M : C)
   double lambda_s = 1.0;     // stretch seen by the fibre law, λ_C + ε_pre
-  double S_passive = 0.0;    // S^ff of the passive term, MPa
-  double S_active = 0.0;     // S^ff of γ α S_act, MPa
+  double S_passive = 0.0;    // S^ff of the passive term in the mesh frame, MPa
+  double S_active = 0.0;     // S^ff of γ α S_act in the mesh frame, MPa
 };
 
 // The whole law (isochoric + volumetric + fibre). a0 is a unit vector in the reference frame.
@@ -78,7 +97,12 @@ Volumetric volumetric(double k, double J);
 FibreState fibre_state(const MaterialParameters& p, const Eigen::Matrix3d& C,
                        const Eigen::Vector3d& a0, const FibreLoad& load);
 
-// Scalar fibre laws S^ff(λ_s) (the coefficient of M), exposed for 1-D references and tests.
+// S^ff of the whole fibre term in the mesh frame (the coefficient of M in S) at fibre stretch
+// λ_C: passive + γ α active, with p.fibre_frame's factor. For 1-D models of the same fibre.
+double fibre_stress(const MaterialParameters& p, double lambda_C, const FibreLoad& load);
+
+// Scalar fibre laws S^ff(λ_s) of eqs. 4-5 (the coefficient of M in the law's own frame),
+// exposed for 1-D references and tests.
 double passive_fibre_stress(const MaterialParameters& p, double lambda_s);
 double active_fibre_stress(const MaterialParameters& p, double lambda_s);   // without γ α
 

@@ -215,7 +215,7 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
 
   const auto regions = r.tables(root, "region");
   if (regions.empty()) r.fail(&root, "no [[region]] tables: every mesh region needs a material");
-  std::set<std::string> material_keys = {"name", "preset", "fibre", "density"};
+  std::set<std::string> material_keys = {"name", "preset", "fibre", "density", "fibre_frame"};
   for (const char* k : {"C1", "C2", "k", "C3", "C4", "sigma_max", "lambda_opt", "dW_asc", "nu_asc",
                         "dW_dsc", "nu_dsc", "gamma"})
     material_keys.insert(k);
@@ -248,6 +248,13 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     if (t->get("fibre")) {
       setup.fibre = r.vector3(*t, "fibre", where);
       if (!(setup.fibre.norm() > 0.0)) r.fail(t->get("fibre"), where + ": fibre vector has zero length");
+    }
+    if (t->get("fibre_frame")) {
+      const std::string v = r.string(*t, "fibre_frame", where);
+      const auto frame = parse_fibre_frame(v);
+      if (!frame)
+        r.fail(t->get("fibre_frame"), where + ": fibre_frame must be \"mesh\" or \"unstretched\", not \"" + v + "\"");
+      setup.material.fibre_frame = *frame;
     }
     if (t->get("density")) {
       setup.density = r.number(*t, "density", where);
