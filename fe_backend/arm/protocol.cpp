@@ -907,6 +907,11 @@ ProtocolSummary run_with_retries(const ArmModel& model, const Prestretch& prestr
     o.contact_smoothing = options.retry_contact_smoothing;
     retries.emplace_back("with a wider contact onset", o);
   }
+  if (options.retry_activation_pieces > options.activation_pieces) {
+    ProtocolOptions o = options;
+    o.activation_pieces = options.retry_activation_pieces;
+    retries.emplace_back("with " + std::to_string(o.activation_pieces) + " activation pieces", o);
+  }
   const std::string first_failure = first.failed_step + ": " + first.message;
   ProtocolSummary last = first;
   double seconds = first.wall_seconds;

@@ -116,6 +116,12 @@ struct ProtocolOptions {
   // examples/elbow/arm-doe150.toml fails with it in LS-4's last activation piece, also with the
   // wider onset, and converges without it (docs/arm.md).
   bool retry_without_predictor = true;
+  // Last, a design point that still fails is run once more with this many activation pieces (0
+  // or not above activation_pieces: no such retry). Smaller pieces let the muscles shorten in
+  // smaller steps as they activate: DOE point 19 of examples/elbow/arm-doe150-unstretched.toml
+  // fails in LS-4's last piece with 8, also after the two retries above, and converges with 16
+  // (docs/arm.md "The fibre law's frame").
+  int retry_activation_pieces = 16;
   // Called as each load step of run_protocol ends (progress of a long run).
   std::function<void(const StepRecord&)> after_step;
 };
