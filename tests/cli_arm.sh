@@ -40,6 +40,8 @@ expect_error "bad.msh: missing physical group 'biceps.insertion'" \
   arm run --prestretch "$good,tr=0.3" --msh "$work/bad.msh" --out "$work/result.json"
 expect_error "exact-sections applies to the built-in meshes, not to --msh" \
   arm run --prestretch "$good,tr=0.3" --msh "$work/model/arm.msh" --options exact-sections --out "$work/result.json"
+expect_error "fibre-frame must be mesh or unstretched, not 'bogus'" \
+  arm run --prestretch "$good,tr=0.3" --options fibre-frame=bogus --out "$work/result.json"
 expect_error "give the mesh with --mesh or --msh" \
   arm run --prestretch "$good,tr=0.3" --options medium --out "$work/result.json"
 echo ok
