@@ -107,7 +107,7 @@ TEST(LineOfAction, UnstretchedFrameMeetsTheDesignPlausibilityNumbers) {
   EXPECT_LT(mesh.elbow_moment_Nmm, 0.5 * 970.0);
   EXPECT_NEAR(fibre.theta_fl, 96.0, 5.0);
   EXPECT_NEAR(fibre.r, 0.30, 0.03);
-  // Both directions move farther than in the mesh frame: the active forces grow by λ_s².
+  // Both directions move farther than in the mesh frame: every fibre force grows by (λ_s/λ_C)².
   EXPECT_GT(fibre.theta_fl, mesh.theta_fl + 5.0);
   EXPECT_LT(fibre.theta_ex, mesh.theta_ex);
   // Through the registry.
