@@ -200,9 +200,7 @@ double fibre_scalar(const MaterialParameters& p, double ls, double ga) {
 
 double fibre_stress(const MaterialParameters& p, double lambda_C, const FibreLoad& load) {
   const double ls = lambda_C + load.prestretch;
-  const double s = fibre_scalar(p, ls, p.gamma * load.activation);
-  if (p.fibre_frame == FibreStressFrame::mesh) return s;
-  return frame_factor(p, lambda_C, ls) * s;
+  return frame_factor(p, lambda_C, ls) * fibre_scalar(p, ls, p.gamma * load.activation);
 }
 
 Eigen::Matrix3d deviatoric_stress(const MaterialParameters& p, const Eigen::Matrix3d& C,
@@ -241,11 +239,12 @@ StressTangent deviatoric_stress_tangent(const MaterialParameters& p, const Eigen
   const double lC = fibre_stretch(C, a0);
   const double ls = lC + load.prestretch;
   const double ga = p.gamma * load.activation;
-  const double s = fibre_stress(p, lC, load);
+  const double raw = fibre_scalar(p, ls, ga);
+  const double h = frame_factor(p, lC, ls);
+  const double s = h * raw;   // fibre_stress(p, lC, load), the same operations bit for bit
   double ds = passive_fibre_slope(p, ls);
   if (ga != 0.0) ds += ga * active_fibre_slope(p, ls);
-  if (p.fibre_frame != FibreStressFrame::mesh)
-    ds = frame_factor_slope(p, lC, ls) * fibre_scalar(p, ls, ga) + frame_factor(p, lC, ls) * ds;
+  ds = frame_factor_slope(p, lC, ls) * raw + h * ds;
   if (s != 0.0 || ds != 0.0) {
     const Eigen::Matrix3d M = a0 * a0.transpose();
     out.S += s * M;
