@@ -177,3 +177,65 @@ TEST(FeSurfaceContact, RigidPunchCompressesLikeAPrescribedTop) {
   ASSERT_TRUE(none.converged);
   EXPECT_NEAR(none.steps[0].reaction_force.at("lower.zmin").z(), 0.0, 1e-9);
 }
+
+namespace {
+// Largest difference between the tangent and central differences of the residual over the
+// equations of the nodes in contact (slave and triangle nodes), relative to the largest entry.
+double contact_tangent_error(bool exact_tangent, int* terms_seen) {
+  // Both blocks free (no Dirichlet conditions), every node moved at random by up to 0.05 mm so
+  // that the punch's faces are tilted, and three of the block's top nodes pushed 0.08-0.15 mm up
+  // into the punch, at places that are not special on its faces: the triangles under them turn
+  // and the closest points slide when any of their nodes moves.
+  Problem p = compression(true, 50.0);
+  p.dirichlet.clear();
+  p.surface_contacts[0].smoothing = 0.05;
+  p.surface_contacts[0].exact_tangent = exact_tangent;
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-0.05, 0.05);
+  Eigen::Matrix3Xd disp(3, p.mesh.num_nodes());
+  for (int a = 0; a < p.mesh.num_nodes(); ++a) disp.col(a) = Eigen::Vector3d(u(rng), u(rng), u(rng));
+  int pushed = 0;
+  for (int a : p.mesh.node_set("lower.zmax"))
+    if (p.mesh.nodes(0, a) > 0.5 && p.mesh.nodes(1, a) > 0.5 && pushed < 3) disp(2, a) += 0.08 + 0.035 * pushed++;
+  const Assembler as(p, &disp);
+  LoadValues loads;
+  loads.fibre.assign(2, FibreLoad{});
+  const Eigen::VectorXd z = as.unknowns(disp, 0.0);
+  Eigen::Matrix3Xd x = p.mesh.nodes + disp;
+  std::vector<SurfaceContactTerm> terms;
+  SurfaceContactSearch(p.mesh, p.surface_contacts[0], x, std::vector<char>(p.mesh.num_nodes(), 0)).active_terms(x, terms);
+  *terms_seen = static_cast<int>(terms.size());
+  std::vector<int> equations;
+  for (const SurfaceContactTerm& t : terms)
+    for (int a : {t.node, t.face[0], t.face[1], t.face[2]})
+      for (int c = 0; c < 3; ++c) equations.push_back(as.equation(a, c));
+  UpperMatrix K = as.pattern();
+  if (!as.tangent(z, loads, K)) return 1e300;
+  const Eigen::MatrixXd Kd = K.dense();
+  double worst = 0.0, scale = 0.0;
+  const double h = 1e-7;
+  for (int j : equations) {
+    Eigen::VectorXd zp = z, zm = z, Rp, Rm;
+    zp[j] += h;
+    zm[j] -= h;
+    if (!as.residual(zp, loads, Rp) || !as.residual(zm, loads, Rm)) return 1e300;
+    const Eigen::VectorXd fd = (Rp - Rm) / (2 * h);
+    for (int i : equations) {
+      worst = std::max(worst, std::abs(Kd(i, j) - fd[i]));
+      scale = std::max(scale, std::abs(fd[i]));
+    }
+  }
+  return worst / scale;
+}
+}  // namespace
+
+TEST(FeSurfaceContact, TangentWithTheTrianglesTurningMatchesFiniteDifferences) {
+  int terms = 0;
+  const double exact = contact_tangent_error(true, &terms);
+  EXPECT_GE(terms, 3);   // the pushed nodes are in contact
+  EXPECT_LT(exact, 1e-5);
+  // The slave-node approximation misses the master blocks by the turning of the triangles.
+  const double slave_only = contact_tangent_error(false, &terms);
+  EXPECT_GT(slave_only, 1e-3);
+  std::printf("relative tangent error: exact %.2e, slave-node approximation %.2e\n", exact, slave_only);
+}

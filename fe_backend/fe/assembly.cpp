@@ -756,10 +756,16 @@ bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, Upper
       K.values[K.find(theta_equation_, theta_equation_)] += t.dthetadtheta;
     }
   }
-  // Deformable-body contact: c_a c_b [f' m mᵀ + (f/d)(P − m mᵀ)], c = (1, −ξ_1, −ξ_2, −ξ_3)
-  // (surface_contact.hpp).
+  // Deformable-body contact (surface_contact.hpp): f' G Gᵀ + f ∂G/∂X, or the slave-node
+  // approximation c_a c_b [f' m mᵀ + (f/d)(P − m mᵀ)], c = (1, −ξ_1, −ξ_2, −ξ_3).
   for (const SurfaceContactTerm& t : surface_terms(x)) {
     const std::array<int, 4> nodes{t.node, t.face[0], t.face[1], t.face[2]};
+    if (t.exact_tangent) {
+      const Eigen::Matrix<double, 12, 12> k = surface_contact_tangent(t, x);
+      for (int a = 0; a < 4; ++a)
+        for (int b = 0; b < 4; ++b) add_block(nodes[a], nodes[b], k.block<3, 3>(3 * a, 3 * b), x, K.values.data());
+      continue;
+    }
     const std::array<double, 4> c{1.0, -t.xi[0], -t.xi[1], -t.xi[2]};
     const Eigen::Matrix3d mm = t.outward * t.outward.transpose();
     const Eigen::Matrix3d kP = t.force_rate * mm + t.force / t.depth * (t.projector - mm);

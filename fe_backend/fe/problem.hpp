@@ -103,6 +103,9 @@ struct SurfaceContact {
   double search_radius = 5.0;              // mm
   double max_depth = 3.0;                  // mm
   double smoothing = 0.0;                  // mm: rounded onset of the force (as ContactCapsule)
+  // The tangent with the triangle's turning and the closest point's sliding (false: exact in the
+  // slave node only, fe/surface_contact.hpp).
+  bool exact_tangent = true;
 };
 
 enum class HingeMode { moment, angle };

@@ -759,8 +759,14 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
           std::snprintf(buf, sizeof buf, " %.2g", r);
           norms += buf;
         }
-        std::fprintf(stderr, "  %s: load %.4f, %d Newton iterations, %s %s (step %.1f s); |R| (N):%s\n",
-                     out.name.c_str(), next, record.newton_iterations, ok ? "converged" : "FAILED",
+        // The hinge angle (from the reference pose) shows when a step runs into a joint stop.
+        std::string hinge;
+        if (assembler.theta_equation() >= 0) {
+          std::snprintf(buf, sizeof buf, ", hinge %+.2f deg", assembler.theta(z) * 180.0 / M_PI);
+          hinge = buf;
+        }
+        std::fprintf(stderr, "  %s: load %.4f%s, %d Newton iterations, %s %s (step %.1f s); |R| (N):%s\n",
+                     out.name.c_str(), next, hinge.c_str(), record.newton_iterations, ok ? "converged" : "FAILED",
                      record.message.c_str(), seconds_since(t_step), norms.c_str());
       }
       out.history.push_back(record);

@@ -8,11 +8,15 @@
 // capsule contact, contact.hpp): the contact stiffness then grows from 0 instead of jumping to k,
 // so Newton does not cycle with nodes going in and out. With m = (p − x)/d,
 //   ∂E/∂x = −f m,   ∂E/∂x_i = f ξ_i m
-// exactly. The tangent's blocks are c_a c_b [f' m mᵀ + (f/d)(P − m mᵀ)] with
-// c = (1, −ξ_1, −ξ_2, −ξ_3) and P the Hessian of ½ d² in x: m mᵀ when p is inside a triangle,
-// I − e eᵀ on an edge of direction e, I at a vertex. That is exact in the slave node; it leaves
-// out the turning of a triangle's plane or edge with its nodes (first order in d). Symmetric,
-// positive semi-definite.
+// exactly. The tangent over X = (x, x_1, x_2, x_3) is f' G Gᵀ + f ∂G/∂X with G = ∂d/∂X =
+// (−m, ξ_1 m, ξ_2 m, ξ_3 m) (surface_contact_tangent). Its ∂G/∂X holds the turning of the
+// triangle with its nodes and the sliding of p: of order f/L, L the edge length, which a soft
+// master body cannot do without (a weak muscle pressed by a taut one carries tens of N of contact
+// force on tets whose own stiffness is a fraction of 1 N/mm). It is symmetric and may be
+// indefinite. The slave-node approximation the tangent used before, blocks
+// c_a c_b [f' m mᵀ + (f/d)(P − m mᵀ)] with c = (1, −ξ_1, −ξ_2, −ξ_3) and P the Hessian of ½ d² in
+// x (m mᵀ inside a triangle, I − e eᵀ on an edge of direction e, I at a vertex), exact in the
+// slave node only and positive semi-definite, stays available (SurfaceContact::exact_tangent).
 //
 // Candidate (node, triangle) pairs are found once, at the positions a solve starts from, within
 // `search_radius`: they fix the sparsity pattern for that solve. Sliding farther than the radius
@@ -35,7 +39,15 @@ struct SurfaceContactTerm {
   Eigen::Matrix3d projector = Eigen::Matrix3d::Zero(); // P, the Hessian of ½ d² in x
   double force = 0.0;                // f(d), N
   double force_rate = 0.0;           // f'(d), N/mm
+  bool exact_tangent = true;         // SurfaceContact::exact_tangent of its contact
 };
+
+// The tangent of one term over (x, x_1, x_2, x_3), the slave node and the triangle's nodes at
+// positions x: f' G Gᵀ + f ∂G/∂X (above). G is exact wherever the closest point is unique (the
+// closest point's envelope: p moves on the triangle, so ∂d/∂ξ = 0); ∂G/∂X is taken by central
+// differences of G with a step of at most 1e-6 mm and 1 % of d, since the closed form of the
+// second derivatives of a unit normal would be long and the terms are few (tens per assembly).
+Eigen::Matrix<double, 12, 12> surface_contact_tangent(const SurfaceContactTerm& term, const Eigen::Matrix3Xd& x);
 
 // The master body of a contact as the search needs it from the mesh's topology: its outward
 // boundary triangles without a skipped node, and which nodes belong to it (a body does not
