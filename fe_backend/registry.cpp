@@ -49,4 +49,11 @@ std::unique_ptr<Backend> make_backend(std::string_view spec) {
   throw std::invalid_argument("unknown backend '" + s + "'; " + kValidSchemes);
 }
 
+std::string model_revision(std::string_view spec) {
+  if (spec == "analytic:elbow-line") return "elbow-line model revision 2: fibre-frame=unstretched (was mesh)";
+  if (spec == "arm") return arm::arm_model_revision("");
+  if (spec.starts_with("arm:")) return arm::arm_model_revision(spec.substr(4));
+  return "";
+}
+
 }  // namespace prestretch::fe_backend

@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <ctime>
+#include <set>
 #include <system_error>
 
 namespace prestretch::study {
@@ -191,6 +192,37 @@ void Store::transaction(const std::function<void()>& body) const {
   }
 }
 
+namespace {
+// What decides the evaluations and differs between the database's definition and this one, as
+// "; they differ in backend.spec (the database: "arm:coarse", now: "arm:medium")"; "" when nothing
+// named differs (or the stored definition is unreadable).
+std::string definition_differences(const nlohmann::json& stored, const nlohmann::json& now) {
+  if (!stored.is_object() || !now.is_object()) return "";
+  const auto shown = [](const nlohmann::json* v) { return v ? v->dump() : std::string("none"); };
+  const auto find = [](const nlohmann::json& j, const std::string& key) -> const nlohmann::json* {
+    const auto it = j.find(key);
+    return it == j.end() ? nullptr : &*it;
+  };
+  std::string out;
+  const auto differ = [&](const std::string& name, const nlohmann::json* a, const nlohmann::json* b) {
+    if ((a == nullptr) == (b == nullptr) && (a == nullptr || *a == *b)) return;
+    out += (out.empty() ? "; they differ in " : ", ") + name + " (the database: " + shown(a) + ", now: " + shown(b) + ")";
+  };
+  for (const char* key : {"variables", "responses", "doe"}) differ(key, find(stored, key), find(now, key));
+  const nlohmann::json* a = find(stored, "backend");
+  const nlohmann::json* b = find(now, "backend");
+  if (a && b && a->is_object() && b->is_object()) {
+    std::set<std::string> keys;
+    for (const auto& [k, v] : a->items()) keys.insert(k);
+    for (const auto& [k, v] : b->items()) keys.insert(k);
+    for (const std::string& k : keys) differ("backend." + k, find(*a, k), find(*b, k));
+  } else {
+    differ("backend", a, b);
+  }
+  return out;
+}
+}  // namespace
+
 Store Store::open(const fs::path& dir, const std::string& fingerprint, const nlohmann::json& definition,
                   const StoreOptions& options) {
   std::error_code ec;
@@ -214,10 +246,14 @@ Store Store::open(const fs::path& dir, const std::string& fingerprint, const nlo
     Statement q(store.db_, "SELECT value FROM study WHERE key = 'fingerprint'", path);
     if (q.step()) {
       const std::string existing = q.text(0);
-      if (existing != fingerprint)
+      if (existing != fingerprint) {
+        Statement stored(store.db_, "SELECT value FROM study WHERE key = 'definition'", path);
+        const std::string differences =
+            stored.step() ? definition_differences(nlohmann::json::parse(stored.text(0), nullptr, false), definition) : "";
         throw StoreError(path.string() + ": this database belongs to another study (fingerprint " + existing +
-                         ", this study file has " + fingerprint +
-                         "): use another output dir, or remove the database to start over");
+                         ", this study file has " + fingerprint + ")" + differences +
+                         ": use another output dir, or remove the database to start over");
+      }
     } else {
       Statement ins(store.db_, "INSERT INTO study (key, value) VALUES (?, ?)", path);
       ins.bind(1, std::string("fingerprint")).bind(2, fingerprint).run();

@@ -8,6 +8,7 @@
 #include <toml++/toml.h>
 
 #include "doe/sampling.hpp"
+#include "fe_backend/registry.hpp"
 
 namespace prestretch::study {
 namespace fs = std::filesystem;
@@ -137,6 +138,10 @@ nlohmann::json StudyDefinition::identity() const {
   j["doe"] = {{"method", doe.method}, {"points", doe.points}, {"seed", doe.seed},
               {"augment", doe.augment.string()}};
   nlohmann::json b{{"type", backend.type}, {"spec", backend.spec}};
+  // Only when the spec relies on a default that changed, so that the fingerprints of studies
+  // begun before the change stay what they were.
+  if (const std::string revision = fe_backend::model_revision(backend.spec); !revision.empty())
+    b["model_revision"] = revision;
   if (backend.type == "command") {
     const auto& c = backend.command;
     std::vector<std::string> templates, files;

@@ -26,7 +26,8 @@ TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
   const ArmBackendOptions o =
       parse_arm_backend_options(
           "medium,rtol=1e-7,atol=0.05,pieces=4,increments=6,contact_k=250,no-bands,no-muscle-contact,"
-          "max_hinge_step_deg=3,max_turn_deg=0,contact_smoothing=0.1,pt_decay=0.7,crawl=7,volumes=patch,ls5-path,no-predictor");
+          "max_hinge_step_deg=3,max_turn_deg=0,contact_smoothing=0.1,pt_decay=0.7,crawl=7,volumes=patch,ls5-path,no-predictor,"
+          "muscle_contact_k=150,slave-contact-tangent");
   EXPECT_EQ(o.level, MeshLevel::medium);
   EXPECT_DOUBLE_EQ(o.protocol.solver.residual_tolerance, 1e-7);
   EXPECT_DOUBLE_EQ(o.protocol.solver.absolute_residual_tolerance, 0.05);
@@ -46,6 +47,8 @@ TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
   EXPECT_EQ(o.protocol.activation_pieces, 4);
   EXPECT_EQ(o.protocol.increments, 6);
   EXPECT_DOUBLE_EQ(o.protocol.contact_stiffness, 250.0);
+  EXPECT_DOUBLE_EQ(o.protocol.muscle_contact_stiffness, 150.0);
+  EXPECT_FALSE(o.protocol.exact_contact_tangent);
   EXPECT_FALSE(o.protocol.bands);
   EXPECT_FALSE(o.protocol.muscle_contact);
   EXPECT_TRUE(o.protocol.contact);
@@ -66,11 +69,20 @@ TEST(ArmBackendOptions, DefaultsAreTheProtocolDefaults) {
   EXPECT_EQ(o.protocol.volume_averaging, defaults.volume_averaging);
   EXPECT_DOUBLE_EQ(o.protocol.solver.absolute_residual_tolerance,
                    defaults.solver.absolute_residual_tolerance);
+  // Model revision 2 (arm_model_revision).
+  EXPECT_EQ(o.protocol.fibre_frame, prestretch::fe::FibreStressFrame::unstretched);
+  EXPECT_DOUBLE_EQ(o.protocol.contact_stiffness, 400.0);
+  EXPECT_TRUE(o.protocol.exact_contact_tangent);
+  EXPECT_EQ(arm_model_revision("coarse"),
+            "arm model revision 2: fibre-frame=unstretched (was mesh), contact_k=400 (was 200)");
+  EXPECT_EQ(arm_model_revision("fibre-frame=mesh,medium"), "arm model revision 2: contact_k=400 (was 200)");
+  EXPECT_EQ(arm_model_revision("coarse,contact_k=400,fibre-frame=unstretched"), "");
 }
 
 TEST(ArmBackendOptions, BadItemsAreNamed) {
   EXPECT_NE(error_of("coarse,atol=0").find("atol must be > 0"), std::string::npos);
   EXPECT_NE(error_of("pieces=0").find("pieces must be >= 1"), std::string::npos);
+  EXPECT_NE(error_of("muscle_contact_k=0").find("muscle_contact_k must be > 0"), std::string::npos);
   EXPECT_NE(error_of("contact_smoothing=-1").find("contact_smoothing must be >= 0"), std::string::npos);
   EXPECT_NE(error_of("max_hinge_step_deg=-2").find("max_hinge_step_deg must be >= 0"), std::string::npos);
   EXPECT_NE(error_of("max_turn_deg=-1").find("max_turn_deg must be >= 0"), std::string::npos);
@@ -85,15 +97,19 @@ TEST(ArmBackendOptions, BadItemsAreNamed) {
 
 TEST(ArmBackendOptions, FibreFrameReachesEveryRegionAndTheName) {
   namespace fe = prestretch::fe;
-  EXPECT_EQ(parse_arm_backend_options("coarse").protocol.fibre_frame, fe::FibreStressFrame::mesh);
-  const ArmBackendOptions o = parse_arm_backend_options("coarse,fibre-frame=unstretched");
-  EXPECT_EQ(o.protocol.fibre_frame, fe::FibreStressFrame::unstretched);
+  // Unstretched by default since model revision 2.
+  EXPECT_EQ(parse_arm_backend_options("coarse").protocol.fibre_frame, fe::FibreStressFrame::unstretched);
+  const ArmBackendOptions o = parse_arm_backend_options("coarse,fibre-frame=mesh");
+  EXPECT_EQ(o.protocol.fibre_frame, fe::FibreStressFrame::mesh);
   const fe::Problem p = arm_problem(load_arm(o), o.protocol);
   ASSERT_EQ(p.regions.size(), 25u);   // five muscles, five parts each
-  for (const auto& r : p.regions) EXPECT_EQ(r.material.fibre_frame, fe::FibreStressFrame::unstretched) << r.name;
-  // The frame changes the model, so it is part of the backend's name.
-  EXPECT_EQ(ArmBackend(o).name(), "arm:coarse,fibre-frame=unstretched");
-  EXPECT_EQ(ArmBackend(parse_arm_backend_options("coarse,fibre-frame=mesh")).name(), "arm:coarse");
+  for (const auto& r : p.regions) EXPECT_EQ(r.material.fibre_frame, fe::FibreStressFrame::mesh) << r.name;
+  const ArmBackendOptions u = parse_arm_backend_options("coarse");
+  for (const auto& r : arm_problem(load_arm(u), u.protocol).regions)
+    EXPECT_EQ(r.material.fibre_frame, fe::FibreStressFrame::unstretched) << r.name;
+  // A frame other than the default changes the model, so it is part of the backend's name.
+  EXPECT_EQ(ArmBackend(o).name(), "arm:coarse,fibre-frame=mesh");
+  EXPECT_EQ(ArmBackend(parse_arm_backend_options("coarse,fibre-frame=unstretched")).name(), "arm:coarse");
   EXPECT_NE(error_of("fibre-frame=cauchy").find("fibre-frame must be mesh or unstretched, not 'cauchy'"),
             std::string::npos);
 }

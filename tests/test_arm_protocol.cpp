@@ -224,7 +224,7 @@ TEST(ArmProtocol, BadInputIsRejectedBeforeAnySolve) {
 // (the guard against spurious equilibria, ProtocolOptions::max_insertion_force_N). With a limit
 // below the stand-in's LS-1 forces it must fire there and name the muscle; the point is then
 // retried (ProtocolOptions::retry_without_predictor, retry_contact_smoothing,
-// retry_activation_pieces).
+// wide_retry_contact_smoothing, retry_activation_pieces).
 TEST(ArmProtocol, ImplausibleInsertionForceFailsTheStep) {
   ProtocolOptions o = standin_options();
   ArmSimulation sim(standin(), {{"bi", 0.1}, {"tr", 0.1}}, o);
@@ -240,15 +240,18 @@ TEST(ArmProtocol, ImplausibleInsertionForceFailsTheStep) {
   const std::string key = ls1.force_N.at("bi") > o.max_insertion_force_N ? "bi" : "tr";
   EXPECT_NE(s.message.find("the " + key + " insertion"), std::string::npos) << s.message;
   // A failed point is run once more without the tangent predictor, then with the wider contact
-  // onset, then with more activation pieces; this one fails all four, the summary reports the
-  // last and keeps why the first failed.
+  // onset, then with the much wider one, then with more activation pieces; this one fails all
+  // five, the summary reports the last and keeps why the first failed.
   EXPECT_NE(s.first_attempt_failure.find("spurious equilibrium"), std::string::npos);
   EXPECT_EQ(s.retried, "with 16 activation pieces");
   EXPECT_EQ(s.to_json().at("retried"), "with 16 activation pieces");
   EXPECT_NE(s.report().find("retried with 16 activation pieces"), std::string::npos);
   o.retry_activation_pieces = 0;
+  EXPECT_EQ(run_protocol(standin(), {{"bi", 0.1}, {"tr", 0.1}}, o).retried, "with a contact onset of 0.25 mm");
+  o.wide_retry_contact_smoothing = 0.0;
   EXPECT_EQ(run_protocol(standin(), {{"bi", 0.1}, {"tr", 0.1}}, o).retried, "with a wider contact onset");
   o.retry_contact_smoothing = 0.0;
+  o.wide_retry_contact_smoothing = 0.0;
   const ProtocolSummary without = run_protocol(standin(), {{"bi", 0.1}, {"tr", 0.1}}, o);
   EXPECT_EQ(without.retried, "without the tangent predictor");
   EXPECT_NE(without.first_attempt_failure.find("spurious equilibrium"), std::string::npos);

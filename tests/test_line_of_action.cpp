@@ -110,12 +110,18 @@ TEST(LineOfAction, UnstretchedFrameMeetsTheDesignPlausibilityNumbers) {
   // Both directions move farther than in the mesh frame: every fibre force grows by (λ_s/λ_C)².
   EXPECT_GT(fibre.theta_fl, mesh.theta_fl + 5.0);
   EXPECT_LT(fibre.theta_ex, mesh.theta_ex);
-  // Through the registry.
-  auto backend = fe_backend::make_backend("analytic:elbow-line:fibre-frame=unstretched");
-  EXPECT_EQ(backend->name(), "analytic:elbow-line:fibre-frame=unstretched");
-  const auto e = backend->evaluate({{"an", 0.41137}, {"bi", 0.1574}, {"ba", 0.35413}, {"br", 0.19412}, {"tr", 0.4252}});
-  ASSERT_EQ(e.status, fe_backend::Status::ok) << e.message;
-  EXPECT_EQ(e.responses.at("r"), fibre.r);
+  // Through the registry: the backend's default since model revision 2, and the mesh frame by name.
+  const fe_backend::NamedValues optimum{{"an", 0.41137}, {"bi", 0.1574}, {"ba", 0.35413}, {"br", 0.19412}, {"tr", 0.4252}};
+  for (const char* spec : {"analytic:elbow-line", "analytic:elbow-line:fibre-frame=unstretched"}) {
+    auto backend = fe_backend::make_backend(spec);
+    EXPECT_EQ(backend->name(), "analytic:elbow-line");
+    const auto e = backend->evaluate(optimum);
+    ASSERT_EQ(e.status, fe_backend::Status::ok) << e.message;
+    EXPECT_EQ(e.responses.at("r"), fibre.r);
+  }
+  auto in_mesh_frame = fe_backend::make_backend("analytic:elbow-line:fibre-frame=mesh");
+  EXPECT_EQ(in_mesh_frame->name(), "analytic:elbow-line:fibre-frame=mesh");
+  EXPECT_EQ(in_mesh_frame->evaluate(optimum).responses.at("r"), mesh.r);
   try {
     fe_backend::make_backend("analytic:elbow-line:fibre-frame=cauchy");
     ADD_FAILURE() << "no error";
@@ -154,6 +160,8 @@ TEST(LineOfAction, ReachableThroughMakeBackend) {
   ASSERT_EQ(backend->name(), "analytic:elbow-line");
   const auto e = backend->evaluate({{"an", 0.41137}, {"bi", 0.1574}, {"ba", 0.35413}, {"br", 0.19412}, {"tr", 0.4252}});
   ASSERT_EQ(e.status, fe_backend::Status::ok) << e.message;
-  EXPECT_NEAR(e.responses.at("r"), run_protocol(ElbowGeometry::standard(), kPaperOptimum).r, 1e-15);
+  auto unstretched = fe::MaterialParameters::muscle();
+  unstretched.fibre_frame = fe::FibreStressFrame::unstretched;
+  EXPECT_NEAR(e.responses.at("r"), run_protocol(ElbowGeometry::standard(), kPaperOptimum, unstretched).r, 1e-15);
   EXPECT_THROW(fe_backend::make_backend("arm:nonsense-level"), std::invalid_argument);
 }

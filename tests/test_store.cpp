@@ -75,6 +75,34 @@ TEST(Store, AnotherStudysDatabaseIsRefused) {
   fs::remove_all(dir);
 }
 
+TEST(Store, RefusalNamesWhatDiffersFromTheDatabasesStudy) {
+  const auto dir = fresh_dir("differences");
+  const nlohmann::json before = {{"doe", {{"points", 10}}}, {"backend", {{"type", "arm"}, {"spec", "arm:coarse"}}}};
+  nlohmann::json after = before;
+  after["backend"]["model_revision"] = "arm model revision 2: fibre-frame=unstretched (was mesh)";
+  { auto s = Store::open(dir, "aaaa", before); }
+  try {
+    Store::open(dir, "bbbb", after);
+    FAIL() << "opened another study's database";
+  } catch (const StoreError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("they differ in backend.model_revision (the database: none, now: \"arm model revision 2: "
+                       "fibre-frame=unstretched (was mesh)\")"),
+              std::string::npos) << msg;
+    EXPECT_EQ(msg.find("doe"), std::string::npos) << msg;   // what is the same is not named
+  }
+  after = before;
+  after["doe"]["points"] = 12;
+  try {
+    Store::open(dir, "cccc", after);
+    FAIL() << "opened another study's database";
+  } catch (const StoreError& e) {
+    EXPECT_NE(std::string(e.what()).find("they differ in doe (the database: {\"points\":10}, now: {\"points\":12})"),
+              std::string::npos) << e.what();
+  }
+  fs::remove_all(dir);
+}
+
 TEST(Store, InterruptedPointsGoBackToPendingAndFindByStage) {
   const auto dir = fresh_dir("running");
   auto store = Store::open(dir, "f", {});

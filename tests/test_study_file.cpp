@@ -99,6 +99,32 @@ TEST(StudyFile, FingerprintDependsOnEvaluationsNotOnAnalysisOptions) {
   EXPECT_EQ(a.fingerprint().size(), 16u);
 }
 
+TEST(StudyFile, FingerprintHoldsTheModelRevisionASpecReliesOn) {
+  const auto with_spec = [](const std::string& type, const std::string& spec) {
+    std::string text = kAnalytic;
+    const std::string from = "type = \"analytic\"\nfunction = \"ishigami\"";
+    text.replace(text.find(from), from.size(), "type = \"" + type + "\"\nspec = \"" + spec + "\"");
+    return parse(text);
+  };
+  // A spec that sets every default that changed has no revision: its fingerprint is the one it
+  // had before the change (computed without the key).
+  const auto explicit_old = with_spec("arm", "arm:coarse,fibre-frame=mesh,contact_k=200");
+  EXPECT_FALSE(explicit_old.identity()["backend"].contains("model_revision"));
+  const auto relies = with_spec("arm", "arm:coarse");
+  EXPECT_EQ(relies.identity()["backend"]["model_revision"],
+            "arm model revision 2: fibre-frame=unstretched (was mesh), contact_k=400 (was 200)");
+  EXPECT_EQ(with_spec("arm", "arm:coarse,contact_k=400").identity()["backend"]["model_revision"],
+            "arm model revision 2: fibre-frame=unstretched (was mesh)");
+  EXPECT_EQ(with_spec("analytic", "analytic:elbow-line").identity()["backend"]["model_revision"],
+            "elbow-line model revision 2: fibre-frame=unstretched (was mesh)");
+  EXPECT_FALSE(with_spec("analytic", "analytic:elbow-line:fibre-frame=mesh").identity()["backend"].contains("model_revision"));
+  EXPECT_FALSE(parse(kAnalytic).identity()["backend"].contains("model_revision"));
+  // The revision is part of the fingerprint: without it "arm:coarse" would hash as before.
+  nlohmann::json without = relies.identity();
+  without["backend"].erase("model_revision");
+  EXPECT_NE(relies.identity().dump(), without.dump());
+}
+
 TEST(StudyFile, ErrorsNameFileLineAndKey) {
   expect_error("[doe]\npoints = 10\nmethd = \"lhs\"\n[backend]\ntype='analytic'\nfunction='ishigami'\n", 3,
                "unknown key 'doe.methd'");

@@ -41,6 +41,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       if (key == "no-contact") o.protocol.contact = false;
       else if (key == "no-bands") o.protocol.bands = false;
       else if (key == "no-muscle-contact") o.protocol.muscle_contact = false;
+      else if (key == "slave-contact-tangent") o.protocol.exact_contact_tangent = false;
       else if (key == "ls5-path") o.protocol.ls5_from_ls3 = false;
       else if (key == "no-predictor") o.protocol.solver.tangent_predictor = false;
       else if (key == "quadratic") o.protocol.solver.quadratic_extrapolation = true;
@@ -71,6 +72,10 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
     } else if (key == "contact_k") {
       o.protocol.contact_stiffness = number(key, value);
       if (!(o.protocol.contact_stiffness > 0)) throw std::invalid_argument("arm backend: contact_k must be > 0");
+    } else if (key == "muscle_contact_k") {
+      o.protocol.muscle_contact_stiffness = number(key, value);
+      if (!(o.protocol.muscle_contact_stiffness > 0))
+        throw std::invalid_argument("arm backend: muscle_contact_k must be > 0");
     } else if (key == "contact_smoothing") {
       o.protocol.contact_smoothing = number(key, value);
       if (!(o.protocol.contact_smoothing >= 0))
@@ -99,9 +104,9 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       o.protocol.solver.crawl_window = static_cast<int>(window);
     } else {
       throw std::invalid_argument("arm backend: unknown option '" + item +
-                                  "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, pieces=, increments=, contact_k=, "
+                                  "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, pieces=, increments=, contact_k=, muscle_contact_k=, "
                                   "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, pt_decay=, crawl=, volumes=nodal|patch, "
-                                  "fibre-frame=mesh|unstretched, no-contact, no-bands, no-muscle-contact, ls5-path, no-predictor, quadratic, retry-from-last, exact-sections)");
+                                  "fibre-frame=mesh|unstretched, no-contact, no-bands, no-muscle-contact, slave-contact-tangent, ls5-path, no-predictor, quadratic, retry-from-last, exact-sections)");
     }
     if (end >= s.size()) break;
   }
@@ -125,7 +130,7 @@ ArmModel load_arm(const ArmBackendOptions& options) {
 ArmBackend::ArmBackend(ArmBackendOptions options) : options_(std::move(options)), model_(load_arm(options_)) {}
 
 std::string ArmBackend::name() const {
-  const std::string frame = options_.protocol.fibre_frame == fe::FibreStressFrame::mesh
+  const std::string frame = options_.protocol.fibre_frame == ProtocolOptions{}.fibre_frame
                                 ? ""
                                 : std::string(",fibre-frame=") + fe::to_string(options_.protocol.fibre_frame);
   if (!options_.mesh_file.empty()) return "arm:mesh=" + options_.mesh_file + frame;
@@ -170,6 +175,23 @@ fe_backend::Evaluation ArmBackend::evaluate(const fe_backend::NamedValues& point
   }
   e.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return e;
+}
+
+std::string arm_model_revision(std::string_view options) {
+  bool frame = false, contact = false;
+  std::size_t start = 0;
+  while (start <= options.size()) {
+    const std::size_t end = std::min(options.find(',', start), options.size());
+    const std::string_view item = options.substr(start, end - start);
+    const std::string_view key = item.substr(0, item.find('='));
+    frame = frame || key == "fibre-frame";
+    contact = contact || key == "contact_k";
+    start = end + 1;
+  }
+  std::string changed;
+  if (!frame) changed += "fibre-frame=unstretched (was mesh)";
+  if (!contact) changed += std::string(changed.empty() ? "" : ", ") + "contact_k=400 (was 200)";
+  return changed.empty() ? "" : "arm model revision 2: " + changed;
 }
 
 std::unique_ptr<fe_backend::Backend> make_arm_backend(std::string_view options) {

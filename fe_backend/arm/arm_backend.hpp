@@ -6,10 +6,11 @@
 //   coarse | medium | fine      mesh level (default coarse)
 //   mesh=FILE.msh               a user's segmented mesh instead (fe_backend/arm/arm_model.hpp)
 //   atol=X                      Newton absolute residual tolerance, N (default 0.02)
-//   contact_k=X                 penalty stiffness of bone and muscle contact, N/mm per node (default 200)
+//   contact_k=X                 penalty stiffness of bone and muscle contact, N/mm per node (default 400)
 //   no-contact, no-bands        switch the bone contact / the elastic bands off
 //   exact-sections              section polygons scaled to the PCSA (built-in meshes only)
-//   fibre-frame=mesh|unstretched the configuration of the fibre law's S^ff (fe::FibreStressFrame)
+//   fibre-frame=mesh|unstretched the configuration of the fibre law's S^ff (fe::FibreStressFrame;
+//                               default unstretched)
 // e.g. "arm:coarse", "arm:medium,atol=0.015", "arm:mesh=my_arm.msh".
 #include <memory>
 #include <string>
@@ -54,5 +55,12 @@ class ArmBackend final : public fe_backend::Backend {
 };
 
 std::unique_ptr<fe_backend::Backend> make_arm_backend(std::string_view options);
+
+// The defaults of the arm's options changed once, at model revision 2: fibre-frame=unstretched
+// (was mesh) and contact_k=400 (was 200) (docs/arm.md "The fibre law's frame"). The revision and
+// the changed defaults that `options` relies on (does not set itself), e.g. "arm model revision
+// 2: fibre-frame=unstretched (was mesh), contact_k=400 (was 200)"; "" when it sets them all, so
+// its evaluations are those of every revision. A study's fingerprint holds it.
+std::string arm_model_revision(std::string_view options);
 
 }  // namespace prestretch::arm

@@ -173,7 +173,7 @@ LineOfActionBackend::LineOfActionBackend(fe::FibreStressFrame frame)
 }
 
 std::string LineOfActionBackend::name() const {
-  if (muscle_.fibre_frame == fe::FibreStressFrame::mesh) return "analytic:elbow-line";
+  if (muscle_.fibre_frame == fe::FibreStressFrame::unstretched) return "analytic:elbow-line";
   return std::string("analytic:elbow-line:fibre-frame=") + fe::to_string(muscle_.fibre_frame);
 }
 

@@ -75,11 +75,12 @@ double elbow_moment(const ElbowGeometry& geometry, const std::vector<double>& pr
                     double theta_rad, double applied_moment_Nmm, bool gravity);
 
 // Backend "analytic:elbow-line": variables an, bi, ba, br, tr in [0.05, 0.45] (paper Table 5).
-// "analytic:elbow-line:fibre-frame=unstretched" takes the fibre law in the fibre's unstretched
-// frame (fe::FibreStressFrame; docs/arm.md "The fibre law's frame").
+// It takes the fibre law in the fibre's unstretched frame, as the FE arm does by default since
+// model revision 2; "analytic:elbow-line:fibre-frame=mesh" in the meshed one, the default before
+// (fe::FibreStressFrame; docs/arm.md "The fibre law's frame").
 class LineOfActionBackend final : public fe_backend::Backend {
  public:
-  explicit LineOfActionBackend(fe::FibreStressFrame frame = fe::FibreStressFrame::mesh);
+  explicit LineOfActionBackend(fe::FibreStressFrame frame = fe::FibreStressFrame::unstretched);
   std::string name() const override;
   std::vector<doe::Variable> variables() const override;
   std::vector<std::string> responses() const override;

@@ -344,10 +344,11 @@ fe::Problem arm_problem(const ArmModel& model, const ProtocolOptions& options) {
         c.name = model.muscles[A].name + "/" + model.muscles[B].name;
         c.node_set = set;
         for (const auto& part : region_parts()) c.master_regions.push_back(model.muscles[B].region(part));
-        c.stiffness = options.contact_stiffness;
+        c.stiffness = options.muscle_contact_stiffness > 0.0 ? options.muscle_contact_stiffness : options.contact_stiffness;
         c.search_radius = options.muscle_contact_search_mm;
         c.max_depth = options.muscle_contact_max_depth_mm;
         c.smoothing = options.contact_smoothing;
+        c.exact_tangent = options.exact_contact_tangent;
         p.surface_contacts.push_back(c);
       }
     }
@@ -907,11 +908,17 @@ ProtocolSummary run_with_retries(const ArmModel& model, const Prestretch& prestr
     o.contact_smoothing = options.retry_contact_smoothing;
     retries.emplace_back("with a wider contact onset", o);
   }
+  if (options.wide_retry_contact_smoothing > std::max(options.contact_smoothing, options.retry_contact_smoothing)) {
+    ProtocolOptions o = options;
+    o.contact_smoothing = options.wide_retry_contact_smoothing;
+    retries.emplace_back("with a contact onset of " + fmt("%g", o.contact_smoothing) + " mm", o);
+  }
   if (options.retry_activation_pieces > options.activation_pieces) {
     ProtocolOptions o = options;
     o.activation_pieces = options.retry_activation_pieces;
     retries.emplace_back("with " + std::to_string(o.activation_pieces) + " activation pieces", o);
   }
+
   const std::string first_failure = first.failed_step + ": " + first.message;
   ProtocolSummary last = first;
   double seconds = first.wall_seconds;

@@ -42,18 +42,20 @@ struct ProtocolOptions {
   // patches converged at 15 points of 16 with more Newton iterations (docs/arm.md).
   fe::VolumeAveraging volume_averaging = fe::VolumeAveraging::nodal;
   // The configuration the fibre law's S^ff(λ_s) belongs to, for every region (fe/material.hpp).
-  // mesh reads eqs. 4-5 literally; unstretched makes σ_max the Cauchy stress at λ_opt, which
-  // reproduces DESIGN.md's plausibility numbers with the line-of-action yardstick (docs/arm.md
-  // "The fibre law's frame").
-  fe::FibreStressFrame fibre_frame = fe::FibreStressFrame::mesh;
+  // unstretched makes σ_max the Cauchy stress at λ_opt, as the paper defines it, and reproduces
+  // DESIGN.md's plausibility numbers with the line-of-action yardstick; mesh reads eqs. 4-5
+  // literally, the default before model revision 2 (docs/arm.md "The fibre law's frame").
+  fe::FibreStressFrame fibre_frame = fe::FibreStressFrame::unstretched;
   Eigen::Vector3d gravity{0.0, -9810.0, 0.0};    // mm/s²: humerus vertical, gravity along −y
   // Penalty contact with the bone capsules: k_c per node (N/mm). The penetration is f/k_c. With
   // the belly section kept to the transition zones (docs/arm_geometry.md) the brachialis wraps
-  // the condyles at full extension with about 25 N on one node of the coarse mesh: at the
-  // paper's optimum LS-4 reached 0.25 mm with 100 N/mm, 0.17 mm with 150 and 0.135 mm with 200,
-  // r the same to 3e-4 (docs/arm.md).
+  // the condyles at full extension: in the mesh frame with about 25 N on one node of the coarse
+  // mesh (at the paper's optimum LS-4 reached 0.25 mm with 100 N/mm, 0.17 mm with 150 and
+  // 0.135 mm with 200, r the same to 3e-4); in the unstretched frame, whose forces are larger,
+  // 0.32 mm with 200, 0.22 mm with 300 and 0.17 mm with 400, r the same to 4e-4 (docs/arm.md).
+  // 200 before model revision 2.
   bool contact = true;
-  double contact_stiffness = 200.0;
+  double contact_stiffness = 400.0;
   double contact_smoothing = 0.02;               // mm: rounded onset of the penalty force
   // Muscle–muscle contact (fe/surface_contact.hpp): the free surface nodes of each muscle against
   // the boundary of every other muscle, same k_c. Pairs closer than the search radius where an
@@ -63,6 +65,10 @@ struct ProtocolOptions {
   // radius brachialis nodes passed 1.2-1.5 mm into the biceps at 6 of the 16 robustness points
   // (seen only from LS-4 on, whose solve found them again); with 20 mm they stay out (docs/arm.md).
   bool muscle_contact = true;
+  // The muscle contact's tangent with the master triangles' turning (fe/surface_contact.hpp);
+  // false: the slave-node approximation (flag slave-contact-tangent).
+  bool exact_contact_tangent = true;
+  double muscle_contact_stiffness = 0.0;         // N/mm per node; 0: contact_stiffness
   double muscle_contact_search_mm = 20.0;
   double muscle_contact_max_depth_mm = 1.5;
   // The elastic bands: modulus (MPa), thickness and width (mm) of each band; springs from
@@ -105,22 +111,30 @@ struct ProtocolOptions {
   // A step whose force through some insertion exceeds this fails (run_protocol): about 20× the
   // largest PCSA × σ_max.
   double max_insertion_force_N = 1e4;
-  // A design point that fails is run once more from the start with this rounded contact onset
-  // (mm; 0 or not above contact_smoothing: no retry). Node-on-muscle contact can leave Newton
-  // cycling between contact states with a narrow onset (docs/arm.md); a wider one smooths it at
-  // the price of a deeper penetration (0.14 mm at the DOE point where it was needed).
-  double retry_contact_smoothing = 0.1;
-  // Before that, a design point that failed with the FE tangent predictor on
-  // (fe::SolverOptions::tangent_predictor) is run once more from the start without it (false: no
-  // such retry). The predictor changes the path of the hinge searches: DOE point 3 of
-  // examples/elbow/arm-doe150.toml fails with it in LS-4's last activation piece, also with the
-  // wider onset, and converges without it (docs/arm.md).
+  // A design point that fails is run again from the start, each retry changing one thing against
+  // the first attempt, in this order, until one converges (run_protocol; the result names the
+  // retry that converged and keeps the first attempt's failure).
+  // 1. Without the FE tangent predictor (fe::SolverOptions::tangent_predictor; false: no such
+  //    retry). The predictor changes the path of the hinge searches: DOE point 3 of
+  //    examples/elbow/arm-doe150.toml (mesh frame) fails with it in LS-4's last activation piece,
+  //    also with the wider onset, and converges without it (docs/arm.md).
   bool retry_without_predictor = true;
-  // Last, a design point that still fails is run once more with this many activation pieces (0
-  // or not above activation_pieces: no such retry). Smaller pieces let the muscles shorten in
-  // smaller steps as they activate: DOE point 19 of examples/elbow/arm-doe150-unstretched.toml
-  // fails in LS-4's last piece with 8, also after the two retries above, and converges with 16
-  // (docs/arm.md "The fibre law's frame").
+  // 2. With this rounded contact onset (mm; 0 or not above contact_smoothing: no such retry).
+  //    Node-on-muscle contact can leave Newton cycling between contact states with a narrow onset
+  //    (docs/arm.md); a wider one smooths it at the price of a deeper penetration (0.14 mm at the
+  //    DOE point where it was needed).
+  double retry_contact_smoothing = 0.1;
+  // 3. With this much wider onset (mm; 0 or not above retry_contact_smoothing: no such retry). A
+  //    weak brachialis pressed by a taut biceps in LS-4 (DOE points 19, 69 and 124 of
+  //    examples/elbow/arm-doe150-unstretched.toml) fails with the onsets above, 69 and 124 also
+  //    with 16 activation pieces; with 0.25 mm all three converge at the first attempt,
+  //    penetrating at most 0.18 mm (without muscle contact point 124 converges at once;
+  //    docs/arm.md "The fibre law's frame"). The penetration grows by about half the onset, so
+  //    it is not the default.
+  double wide_retry_contact_smoothing = 0.25;
+  // 4. With this many activation pieces (0 or not above activation_pieces: no such retry).
+  //    Smaller pieces let the muscles shorten in smaller steps as they activate: DOE point 19
+  //    fails in LS-4's last piece with 8, also after retries 1 and 2, and converges with 16.
   int retry_activation_pieces = 16;
   // Called as each load step of run_protocol ends (progress of a long run).
   std::function<void(const StepRecord&)> after_step;
