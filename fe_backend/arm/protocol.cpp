@@ -918,7 +918,6 @@ ProtocolSummary run_with_retries(const ArmModel& model, const Prestretch& prestr
     o.activation_pieces = options.retry_activation_pieces;
     retries.emplace_back("with " + std::to_string(o.activation_pieces) + " activation pieces", o);
   }
-
   const std::string first_failure = first.failed_step + ": " + first.message;
   ProtocolSummary last = first;
   double seconds = first.wall_seconds;

@@ -134,7 +134,8 @@ struct ProtocolOptions {
   double wide_retry_contact_smoothing = 0.25;
   // 4. With this many activation pieces (0 or not above activation_pieces: no such retry).
   //    Smaller pieces let the muscles shorten in smaller steps as they activate: DOE point 19
-  //    fails in LS-4's last piece with 8, also after retries 1 and 2, and converges with 16.
+  //    (with the slave-node contact tangent) fails in LS-4's last piece with 8, also after
+  //    retries 1 and 2, and converges with 16 as with retry 3.
   int retry_activation_pieces = 16;
   // Called as each load step of run_protocol ends (progress of a long run).
   std::function<void(const StepRecord&)> after_step;
