@@ -202,6 +202,37 @@ std::optional<optimizer::OptimizeSummary> optimize_on(const StudyDefinition& def
   return summary;
 }
 
+std::vector<ResponseRange> response_ranges(const std::vector<PointRecord>& points, const StudyDefinition& def) {
+  std::vector<ResponseRange> out;
+  for (const std::string& response : def.responses) {
+    ResponseRange r;
+    r.response = response;
+    for (const Target& t : def.targets)
+      if (t.response == response) r.target = t.value;
+    std::vector<double> values;
+    for (const PointRecord& p : points) {
+      if (p.status != PointStatus::done || (p.stage != "doe" && p.stage != "import")) continue;
+      const auto it = p.responses.find(response);
+      if (it == p.responses.end() || !std::isfinite(it->second)) continue;
+      values.push_back(it->second);
+      if (r.target) {
+        if (it->second < *r.target) ++r.below;
+        if (it->second > *r.target) ++r.above;
+      }
+    }
+    r.points = static_cast<int>(values.size());
+    if (!values.empty()) {
+      std::sort(values.begin(), values.end());
+      const std::size_t n = values.size();
+      r.min = values.front();
+      r.max = values.back();
+      r.median = n % 2 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
+    }
+    out.push_back(r);
+  }
+  return out;
+}
+
 Analysis assemble(const Store& store, const StudyDefinition& def) {
   Analysis a;
   a.variables = doe::names(def.variables);
@@ -209,6 +240,7 @@ Analysis assemble(const Store& store, const StudyDefinition& def) {
   const auto points = store.points();
   for (const auto& p : points)
     if (p.status == PointStatus::failed) ++a.failed_points;
+  a.ranges = response_ranges(points, def);
   const auto training = training_points(points, def.variables);
   a.training_points = static_cast<int>(training.size());
   a.fits = fit_responses(def, training, a.warnings);
@@ -351,6 +383,13 @@ nlohmann::json Analysis::to_json() const {
     fj["point_ids"] = f.point_ids;
     j["fits"].push_back(fj);
   }
+  j["ranges"] = nlohmann::json::array();
+  for (const auto& r : ranges) {
+    nlohmann::json rj{{"response", r.response}, {"points", r.points}};
+    if (r.points > 0) rj.update({{"min", r.min}, {"median", r.median}, {"max", r.max}});
+    if (r.target) rj.update({{"target", *r.target}, {"below", r.below}, {"above", r.above}});
+    j["ranges"].push_back(rj);
+  }
   j["sobol"] = nlohmann::json::object();
   for (const auto& [r, s] : sobol) j["sobol"][r] = s.to_json();
   j["optimum"] = optimum ? optimum->to_json() : nlohmann::json();
@@ -377,6 +416,15 @@ nlohmann::json Analysis::to_json() const {
 std::string Analysis::report() const {
   std::ostringstream s;
   s << "training points: " << training_points << " (failed points excluded: " << failed_points << ")\n";
+  for (const auto& r : ranges) {
+    if (r.points == 0) continue;
+    char buf[240];
+    std::snprintf(buf, sizeof buf, "  %s over %d design points: %.6g ... %.6g (median %.6g)", r.response.c_str(), r.points,
+                  r.min, r.max, r.median);
+    s << buf;
+    if (r.target) s << "; target " << *r.target << ": " << r.below << " below, " << r.above << " above";
+    s << "\n";
+  }
   for (const auto& f : fits) {
     char buf[200];
     std::snprintf(buf, sizeof buf, "  %s: R2 %.6f  RMS %.4g  LOO RMS %.4g  LOO R2 %.6f  shape %.4g\n", f.response.c_str(),

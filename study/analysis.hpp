@@ -47,10 +47,22 @@ struct RerunPoint {
   std::string status;
 };
 
+// A response over the design points (stages doe and import) that are done: where the target
+// lies within what the design reached (the paper's r̃ should lie inside r's range with room on
+// both sides).
+struct ResponseRange {
+  std::string response;
+  int points = 0;
+  double min = 0.0, median = 0.0, max = 0.0;   // the median of an even count: the mean of the middle two
+  std::optional<double> target;                 // [targets] value of this response, if any
+  int below = 0, above = 0;                     // points below / above the target
+};
+
 struct Analysis {
   std::vector<std::string> variables, responses;
   int training_points = 0, failed_points = 0;
   std::vector<ResponseFit> fits;
+  std::vector<ResponseRange> ranges;   // per response, in the order of responses
   std::map<std::string, sensitivity::SobolIndices> sobol;
   std::optional<optimizer::OptimizeSummary> optimum;
   std::vector<VerificationStep> verification;
@@ -63,6 +75,10 @@ struct Analysis {
   nlohmann::json to_json() const;
   std::string report() const;
 };
+
+// The ranges of `responses` over the done design points (stages doe and import), with the
+// counts below and above each response's target.
+std::vector<ResponseRange> response_ranges(const std::vector<PointRecord>& points, const StudyDefinition& def);
 
 // The done points the metamodels are trained on (stages doe, import, verify), without duplicates.
 std::vector<PointRecord> training_points(const std::vector<PointRecord>& points, const std::vector<doe::Variable>& vars);

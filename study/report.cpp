@@ -402,6 +402,18 @@ ReportSummary write_report(const fs::path& output_dir, const StudyDefinition& de
     for (const auto& w : a.warnings) h << "<li class=\"warn\">" << html(w) << "</li>";
     h << "</ul>\n";
   }
+  h << "<h2>Responses over the design points</h2>\n<table><tr><th>response</th><th>points</th><th>min</th>"
+       "<th>median</th><th>max</th><th>target</th><th>below</th><th>above</th></tr>\n";
+  for (const auto& r : a.ranges) {
+    if (r.points == 0) continue;
+    h << "<tr><td>" << html(r.response) << "</td><td>" << r.points << "</td><td>" << short_num(r.min) << "</td><td>"
+      << short_num(r.median) << "</td><td>" << short_num(r.max) << "</td>";
+    if (r.target)
+      h << "<td>" << short_num(*r.target) << "</td><td>" << r.below << "</td><td>" << r.above << "</td></tr>\n";
+    else
+      h << "<td></td><td></td><td></td></tr>\n";
+  }
+  h << "</table>\n";
   h << "<h2>Metamodel accuracy (paper Fig. 5)</h2>\n<table><tr><th>response</th><th>points</th><th>R²</th><th>RMS</th>"
        "<th>RMS / range</th><th>LOO RMS</th><th>LOO R²</th><th>LOO max error</th><th>shape c</th></tr>\n";
   for (const auto& f : a.fits)

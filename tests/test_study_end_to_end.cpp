@@ -127,6 +127,31 @@ TEST(StudyEndToEnd, FriedmanStudyFindsTheKnownAnswers) {
     EXPECT_NEAR(friedman.value(x), 20.0, 0.5 + 3 * fit->accuracy.loo_rms);
   }
 
+  // The range of y over the design points, against the function evaluated here at the DOE's
+  // points, and where the target 20 lies in it.
+  std::vector<double> ys;
+  for (const auto& p : store.points()) {
+    if (p.stage != "doe") continue;
+    Eigen::VectorXd x(5);
+    for (int i = 0; i < 5; ++i) x[i] = p.values.at(prepared.definition.variables.at(i).name);
+    ys.push_back(friedman.value(x));
+  }
+  std::sort(ys.begin(), ys.end());
+  ASSERT_EQ(ys.size(), 120u);
+  ASSERT_EQ(a.ranges.size(), 1u);
+  const auto& range = a.ranges[0];
+  EXPECT_EQ(range.response, "y");
+  EXPECT_EQ(range.points, 120);
+  EXPECT_NEAR(range.min, ys.front(), 1e-12);
+  EXPECT_NEAR(range.max, ys.back(), 1e-12);
+  EXPECT_NEAR(range.median, 0.5 * (ys[59] + ys[60]), 1e-12);
+  ASSERT_TRUE(range.target.has_value());
+  EXPECT_EQ(*range.target, 20.0);
+  EXPECT_EQ(range.below, std::count_if(ys.begin(), ys.end(), [](double y) { return y < 20.0; }));
+  EXPECT_EQ(range.above, std::count_if(ys.begin(), ys.end(), [](double y) { return y > 20.0; }));
+  EXPECT_GT(range.below, 0);
+  EXPECT_GT(range.above, 0);
+
   // Reruns of the closest sampled points reproduce their recorded values (deterministic backend).
   ASSERT_EQ(a.reruns.size(), 2u);
   for (const auto& r : a.reruns) {
@@ -142,6 +167,8 @@ TEST(StudyEndToEnd, FriedmanStudyFindsTheKnownAnswers) {
   const auto j = nlohmann::json::parse(slurp(dir / "out" / "report.json"));
   EXPECT_EQ(j.at("analysis").at("verification").back().at("f_fm").get<double>(), last.f_fm);
   EXPECT_EQ(j.at("points").at("failed"), 0);
+  EXPECT_EQ(j.at("analysis").at("ranges").at(0).at("max").get<double>(), range.max);
+  EXPECT_EQ(j.at("analysis").at("ranges").at(0).at("above").get<int>(), range.above);
   // The HTML's verification table names the verified design's coordinates and its backend value.
   const std::string page = slurp(dir / "out" / "report.html");
   auto td = [](double v) {
@@ -154,6 +181,7 @@ TEST(StudyEndToEnd, FriedmanStudyFindsTheKnownAnswers) {
   for (const auto& [name, value] : last.point) EXPECT_NE(page.find(td(value), table), std::string::npos) << name;
   EXPECT_NE(page.find(td(last.actual.at("y")), table), std::string::npos);
   EXPECT_NE(page.find("Verified design: point " + std::to_string(last.point_id)), std::string::npos);
+  EXPECT_NE(page.find("Responses over the design points"), std::string::npos);
 
   // A second run recomputes nothing and leaves the numbers as they are.
   const std::string before = slurp(dir / "out" / "report" / "verification.csv");
