@@ -5,7 +5,8 @@
 // pulls harder), switching the extensors off returns to the LS-3 state (the law has a
 // potential; LS-5 follows its path from LS-4 here, which is what lets the protocol start LS-5
 // from LS-3's state by default, ProtocolOptions::ls5_from_ls3), the bones are not penetrated by more than 0.2 mm, and LS-7 is eqs. 11–12 of the
-// paper applied to the step angles. About 45 s on one core (label slow).
+// paper applied to the step angles. About 100 s beside the rest of the suite on two cores (label
+// slow).
 #include <gtest/gtest.h>
 
 #include "fe_backend/arm/arm_model.hpp"
