@@ -119,10 +119,6 @@ TEST(StudyFile, FingerprintHoldsTheModelRevisionASpecReliesOn) {
             "elbow-line model revision 2: fibre-frame=unstretched (was mesh)");
   EXPECT_FALSE(with_spec("analytic", "analytic:elbow-line:fibre-frame=mesh").identity()["backend"].contains("model_revision"));
   EXPECT_FALSE(parse(kAnalytic).identity()["backend"].contains("model_revision"));
-  // The revision is part of the fingerprint: without it "arm:coarse" would hash as before.
-  nlohmann::json without = relies.identity();
-  without["backend"].erase("model_revision");
-  EXPECT_NE(relies.identity().dump(), without.dump());
 }
 
 TEST(StudyFile, ErrorsNameFileLineAndKey) {

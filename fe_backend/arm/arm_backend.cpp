@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
+#include <vector>
 
 namespace prestretch::arm {
 
@@ -21,20 +22,23 @@ double number(const std::string& key, const std::string& value) {
   return v;
 }
 
+// The comma-separated items of an options string, empty ones left out.
+std::vector<std::string> option_items(std::string_view text) {
+  std::vector<std::string> items;
+  std::size_t start = 0;
+  while (start <= text.size()) {
+    const std::size_t end = std::min(text.find(',', start), text.size());
+    if (end > start) items.emplace_back(text.substr(start, end - start));
+    start = end + 1;
+  }
+  return items;
+}
+
 }  // namespace
 
 ArmBackendOptions parse_arm_backend_options(std::string_view text) {
   ArmBackendOptions o;
-  std::string s(text);
-  std::size_t start = 0;
-  while (start <= s.size() && !s.empty()) {
-    const std::size_t end = std::min(s.find(',', start), s.size());
-    const std::string item = s.substr(start, end - start);
-    start = end + 1;
-    if (item.empty()) {
-      if (end >= s.size()) break;
-      continue;
-    }
+  for (const std::string& item : option_items(text)) {
     const auto eq = item.find('=');
     const std::string key = item.substr(0, eq), value = eq == std::string::npos ? "" : item.substr(eq + 1);
     if (eq == std::string::npos) {
@@ -108,7 +112,6 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
                                   "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, pt_decay=, crawl=, volumes=nodal|patch, "
                                   "fibre-frame=mesh|unstretched, no-contact, no-bands, no-muscle-contact, slave-contact-tangent, ls5-path, no-predictor, quadratic, retry-from-last, exact-sections)");
     }
-    if (end >= s.size()) break;
   }
   if (o.exact_sections && !o.mesh_file.empty())
     throw std::invalid_argument("arm backend: exact-sections applies to the built-in meshes, not to mesh=" + o.mesh_file);
@@ -179,14 +182,10 @@ fe_backend::Evaluation ArmBackend::evaluate(const fe_backend::NamedValues& point
 
 std::string arm_model_revision(std::string_view options) {
   bool frame = false, contact = false;
-  std::size_t start = 0;
-  while (start <= options.size()) {
-    const std::size_t end = std::min(options.find(',', start), options.size());
-    const std::string_view item = options.substr(start, end - start);
-    const std::string_view key = item.substr(0, item.find('='));
+  for (const std::string& item : option_items(options)) {
+    const std::string key = item.substr(0, item.find('='));
     frame = frame || key == "fibre-frame";
     contact = contact || key == "contact_k";
-    start = end + 1;
   }
   std::string changed;
   if (!frame) changed += "fibre-frame=unstretched (was mesh)";

@@ -184,12 +184,16 @@ void SurfaceContactSearch::active_terms(const Eigen::Matrix3Xd& x,
     // to the edge on an edge, every direction at a vertex.
     const int on = (best.xi[0] > 0.0) + (best.xi[1] > 0.0) + (best.xi[2] > 0.0);
     if (on == 3 || std::abs(best.normal.dot(term.outward)) > 1.0 - 1e-9) {
+      term.feature = 3;
       term.projector = best.normal * best.normal.transpose();
     } else if (on == 2) {
-      const int i = best.xi[0] > 0.0 ? 0 : 1, j = best.xi[2] > 0.0 ? 2 : 1;
-      const Eigen::Vector3d e = (x.col(term.face[j]) - x.col(term.face[i])).normalized();
+      term.feature = 2;
+      term.edge = {best.xi[0] > 0.0 ? 0 : 1, best.xi[2] > 0.0 ? 2 : 1};
+      const Eigen::Vector3d e = (x.col(term.face[term.edge[1]]) - x.col(term.face[term.edge[0]])).normalized();
       term.projector = Eigen::Matrix3d::Identity() - e * e.transpose();
     } else {
+      term.feature = 1;
+      term.edge[0] = best.xi[0] > 0.0 ? 0 : best.xi[1] > 0.0 ? 1 : 2;
       term.projector = Eigen::Matrix3d::Identity();
     }
     out.push_back(term);
@@ -198,50 +202,30 @@ void SurfaceContactSearch::active_terms(const Eigen::Matrix3Xd& x,
 
 namespace {
 // G = ∂d/∂(x, x_1, x_2, x_3) for the slave x and the triangle nodes in the columns of X, with the
-// closest point on the feature that holds it at the term's positions (the triangle's plane, an
-// edge's line or a vertex), so that G is smooth in X: differences across the border of a triangle
-// see the neighbour's part of a flat surface, not this triangle's edge.
-struct Feature {
-  int kind = 3;   // 3: the plane, 2: the edge (i, j), 1: the vertex i
-  int i = 0, j = 1;
-};
-
-Feature feature_of(const SurfaceContactTerm& term, const Eigen::Matrix<double, 3, 4>& X) {
-  const Eigen::Vector3d normal = (X.col(2) - X.col(1)).cross(X.col(3) - X.col(1)).normalized();
-  const int on = (term.xi[0] > 0.0) + (term.xi[1] > 0.0) + (term.xi[2] > 0.0);
-  Feature f;
-  if (on == 3 || std::abs(normal.dot(term.outward)) > 1.0 - 1e-9) return f;
-  if (on == 2) {
-    f.kind = 2;
-    f.i = term.xi[0] > 0.0 ? 0 : 1;
-    f.j = term.xi[2] > 0.0 ? 2 : 1;
-    return f;
-  }
-  f.kind = 1;
-  f.i = term.xi[0] > 0.0 ? 0 : term.xi[1] > 0.0 ? 1 : 2;
-  return f;
-}
-
-Eigen::Matrix<double, 12, 1> depth_gradient(const Eigen::Matrix<double, 3, 4>& X, const Feature& f) {
+// closest point on the term's feature (the triangle's plane, an edge's line or a vertex), so that
+// G is smooth in X: differences across the border of a triangle see the neighbour's part of a
+// flat surface, not this triangle's edge.
+Eigen::Matrix<double, 12, 1> depth_gradient(const Eigen::Matrix<double, 3, 4>& X, const SurfaceContactTerm& t) {
   const Eigen::Vector3d y = X.col(0);
   std::array<double, 3> xi{0.0, 0.0, 0.0};
   Eigen::Vector3d p;
-  if (f.kind == 3) {
+  if (t.feature == 3) {
     const Eigen::Vector3d a = X.col(1), e1 = X.col(2) - a, e2 = X.col(3) - a;
     Eigen::Matrix2d A;
     A << e1.dot(e1), e1.dot(e2), e1.dot(e2), e2.dot(e2);
     const Eigen::Vector2d vw = A.inverse() * Eigen::Vector2d(e1.dot(y - a), e2.dot(y - a));
     xi = {1.0 - vw[0] - vw[1], vw[0], vw[1]};
     p = a + vw[0] * e1 + vw[1] * e2;
-  } else if (f.kind == 2) {
-    const Eigen::Vector3d a = X.col(1 + f.i), e = X.col(1 + f.j) - a;
-    const double t = e.dot(y - a) / e.squaredNorm();
-    xi[f.i] = 1.0 - t;
-    xi[f.j] = t;
-    p = a + t * e;
+  } else if (t.feature == 2) {
+    const int i = t.edge[0], j = t.edge[1];
+    const Eigen::Vector3d a = X.col(1 + i), e = X.col(1 + j) - a;
+    const double along = e.dot(y - a) / e.squaredNorm();
+    xi[i] = 1.0 - along;
+    xi[j] = along;
+    p = a + along * e;
   } else {
-    xi[f.i] = 1.0;
-    p = X.col(1 + f.i);
+    xi[t.edge[0]] = 1.0;
+    p = X.col(1 + t.edge[0]);
   }
   const Eigen::Vector3d m = (p - y).normalized();
   Eigen::Matrix<double, 12, 1> g;
@@ -253,15 +237,14 @@ Eigen::Matrix<double, 12, 1> depth_gradient(const Eigen::Matrix<double, 3, 4>& X
 Eigen::Matrix<double, 12, 12> surface_contact_tangent(const SurfaceContactTerm& term, const Eigen::Matrix3Xd& x) {
   Eigen::Matrix<double, 3, 4> X;
   X << x.col(term.node), x.col(term.face[0]), x.col(term.face[1]), x.col(term.face[2]);
-  const Feature feature = feature_of(term, X);
-  const Eigen::Matrix<double, 12, 1> g = depth_gradient(X, feature);
+  const Eigen::Matrix<double, 12, 1> g = depth_gradient(X, term);
   const double h = std::min(1e-6, 0.01 * term.depth);
   Eigen::Matrix<double, 12, 12> dG;
   for (int j = 0; j < 12; ++j) {
     Eigen::Matrix<double, 3, 4> plus = X, minus = X;
     plus(j % 3, j / 3) += h;
     minus(j % 3, j / 3) -= h;
-    dG.col(j) = (depth_gradient(plus, feature) - depth_gradient(minus, feature)) / (2.0 * h);
+    dG.col(j) = (depth_gradient(plus, term) - depth_gradient(minus, term)) / (2.0 * h);
   }
   return term.force_rate * g * g.transpose() + term.force * 0.5 * (dG + dG.transpose());
 }

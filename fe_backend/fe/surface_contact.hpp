@@ -36,6 +36,10 @@ struct SurfaceContactTerm {
   std::array<double, 3> xi{};        // barycentric coordinates of the closest point p
   double depth = 0.0;                // mm, > 0
   Eigen::Vector3d outward = Eigen::Vector3d::Zero();   // m = (p − x)/d, unit
+  // Where p lies: 3 inside the triangle or straight behind its plane, 2 on the edge
+  // (face[edge[0]], face[edge[1]]), 1 at the vertex face[edge[0]].
+  int feature = 3;
+  std::array<int, 2> edge{0, 1};
   Eigen::Matrix3d projector = Eigen::Matrix3d::Zero(); // P, the Hessian of ½ d² in x
   double force = 0.0;                // f(d), N
   double force_rate = 0.0;           // f'(d), N/mm
