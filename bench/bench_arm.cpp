@@ -59,6 +59,8 @@ int main(int argc, char** argv) {
   double max_turn_deg = arm::ProtocolOptions{}.solver.max_turn_per_increment * 180.0 / M_PI;
   double pt_decay = arm::ProtocolOptions{}.solver.pseudo_transient_decay;
   int crawl_window = arm::ProtocolOptions{}.solver.crawl_window;
+  bool regularize = arm::ProtocolOptions{}.solver.regularize_pivots;
+  int max_regularized = arm::ProtocolOptions{}.solver.max_regularized_pivots;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--prestretch" && i + 1 < argc) pre = argv[++i];
@@ -79,6 +81,10 @@ int main(int argc, char** argv) {
     else if (a == "--max-turn" && i + 1 < argc) max_turn_deg = std::atof(argv[++i]);
     else if (a == "--pt-decay" && i + 1 < argc) pt_decay = std::atof(argv[++i]);
     else if (a == "--crawl" && i + 1 < argc) crawl_window = std::atoi(argv[++i]);
+    else if (a == "--regularized-pivots" && i + 1 < argc) {
+      max_regularized = std::atoi(argv[++i]);
+      regularize = max_regularized > 0;
+    }
     else if (a == "--volumes" && i + 1 < argc) {
       const auto named = fe::parse_volume_averaging(argv[++i]);
       if (!named) {
@@ -108,6 +114,8 @@ int main(int argc, char** argv) {
       po.solver.max_turn_per_increment = max_turn_deg * M_PI / 180.0;
       po.solver.pseudo_transient_decay = pt_decay;
       po.solver.crawl_window = crawl_window;
+      po.solver.regularize_pivots = regularize;
+      if (regularize) po.solver.max_regularized_pivots = max_regularized;
       po.volume_averaging = averaging;
       po.ls5_from_ls3 = ls5_from_ls3;
       po.solver.tangent_predictor = predictor;

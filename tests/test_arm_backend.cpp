@@ -27,7 +27,7 @@ TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
       parse_arm_backend_options(
           "medium,rtol=1e-7,atol=0.05,pieces=4,increments=6,contact_k=250,no-bands,no-muscle-contact,"
           "max_hinge_step_deg=3,max_turn_deg=0,contact_smoothing=0.1,pt_decay=0.7,crawl=7,volumes=patch,ls5-path,no-predictor,"
-          "muscle_contact_k=150,slave-contact-tangent");
+          "muscle_contact_k=150,slave-contact-tangent,regularized-pivots");
   EXPECT_EQ(o.level, MeshLevel::medium);
   EXPECT_DOUBLE_EQ(o.protocol.solver.residual_tolerance, 1e-7);
   EXPECT_DOUBLE_EQ(o.protocol.solver.absolute_residual_tolerance, 0.05);
@@ -49,6 +49,8 @@ TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
   EXPECT_DOUBLE_EQ(o.protocol.contact_stiffness, 250.0);
   EXPECT_DOUBLE_EQ(o.protocol.muscle_contact_stiffness, 150.0);
   EXPECT_FALSE(o.protocol.exact_contact_tangent);
+  EXPECT_TRUE(o.protocol.solver.regularize_pivots);
+  EXPECT_FALSE(parse_arm_backend_options("coarse,regularized-pivots,uniform-shift").protocol.solver.regularize_pivots);
   EXPECT_FALSE(o.protocol.bands);
   EXPECT_FALSE(o.protocol.muscle_contact);
   EXPECT_TRUE(o.protocol.contact);
@@ -73,6 +75,7 @@ TEST(ArmBackendOptions, DefaultsAreTheProtocolDefaults) {
   EXPECT_EQ(o.protocol.fibre_frame, prestretch::fe::FibreStressFrame::unstretched);
   EXPECT_DOUBLE_EQ(o.protocol.contact_stiffness, 400.0);
   EXPECT_TRUE(o.protocol.exact_contact_tangent);
+  EXPECT_FALSE(o.protocol.solver.regularize_pivots);   // opt-in (docs/fe.md §3)
   EXPECT_EQ(arm_model_revision("coarse"),
             "arm model revision 2: fibre-frame=unstretched (was mesh), contact_k=400 (was 200)");
   EXPECT_EQ(arm_model_revision("fibre-frame=mesh,medium"), "arm model revision 2: contact_k=400 (was 200)");

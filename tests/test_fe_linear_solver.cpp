@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <cstdio>
 #include <random>
 #include <thread>
 #include <vector>
@@ -274,4 +275,120 @@ TEST(FeLinearSolver, BoundedEntrySolvesTheOtherRowsExactly) {
     for (std::size_t i = 0; i < keep.size(); ++i) err = std::max(err, std::abs(x[keep[i]] - xr[i]));
     EXPECT_LT(err, 1e-10 * xr.cwiseAbs().maxCoeff());
   }
+}
+
+TEST(FeLinearSolver, RegularizedPivotsFactorOnceAndMinresNeedsRankPlusOne) {
+  // The grid Laplacian + 0.5 I with the diagonal of one node at −10: one negative eigenvalue,
+  // its mode held by that node (as a node pushed through a contact surface holds the arm's). The
+  // regularized pass replaces that pivot alone and gives the factor of K + E, E diagonal of
+  // rank r = 1, so that the preconditioned operator is the identity but for a rank-one part:
+  // MINRES converges in r + 1 = 2 iterations (in exact arithmetic; one more is allowed for
+  // rounding). The uniform shift needs a failed pass and shifted ones, and more MINRES
+  // iterations, for the same solution.
+  UpperMatrix A = grid_laplacian(8, 0.5);
+  const int node = 200;
+  A.values[A.col_ptr[node + 1] - 1] = -10.0;
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(A.dense());
+  ASSERT_LT(eig.eigenvalues()[0], 0.0);
+  ASSERT_GT(eig.eigenvalues()[1], 0.0);
+  const Eigen::VectorXd b = random_vector(A.n, 8);
+  Eigen::VectorXd x(A.n), y(A.n);
+  CholmodOptions options;
+  options.regularize_pivots = true;
+  CholmodSolver solver(options);
+  ASSERT_TRUE(solver.factorize(A));
+  EXPECT_EQ(solver.llt_attempts(), 1);
+  EXPECT_TRUE(solver.last_was_fallback());
+  EXPECT_EQ(solver.last_shift(), 0.0);
+  EXPECT_EQ(solver.last_regularized_pivots(), 1);
+  ASSERT_TRUE(solver.solve(b.data(), x.data()));
+  EXPECT_LE(solver.minres_iterations(), 3);
+  EXPECT_LT(relative_error(A, x, b), 1e-9);
+
+  CholmodSolver uniform;   // the default: the σ sequence
+  ASSERT_TRUE(uniform.factorize(A));
+  ASSERT_TRUE(uniform.solve(b.data(), y.data()));
+  EXPECT_GT(uniform.last_shift(), 0.0);
+  EXPECT_GE(uniform.llt_attempts(), 2);
+  EXPECT_GT(uniform.minres_iterations(), solver.minres_iterations());
+  EXPECT_LT(relative_error(A, y, b), 1e-7);   // MINRES to its 1e-10 residual
+  std::printf("regularized: 1 pass, %ld MINRES iterations; uniform shift: %ld passes, %ld MINRES "
+              "iterations\n", solver.minres_iterations(), uniform.llt_attempts(), uniform.minres_iterations());
+}
+
+TEST(FeLinearSolver, RegularizedPivotsInOneDenseBlockOfSeveralPanels) {
+  // A dense 100 × 100 matrix is one supernode: dpotrf gets all of it, and the regularized kernel
+  // runs in four panels of 32 columns with the trailing updates between them. A diagonally
+  // dominant random matrix with two diagonal entries turned negative has two negative
+  // eigenvalues, held by those rows; the pass replaces their two pivots, in the first and the
+  // third panel. The replaced pivots form a diagonal E only if the panels and the trailing
+  // updates are right, which MINRES in r + 1 = 3 iterations (one more for rounding) shows.
+  const int n = 100;
+  std::mt19937_64 rng(9);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Eigen::MatrixXd D = Eigen::MatrixXd::Zero(n, n);
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < j; ++i) D(i, j) = D(j, i) = u(rng);
+  for (int i = 0; i < n; ++i) D(i, i) = D.row(i).cwiseAbs().sum() + 1.0;
+  for (const int i : {5, 70}) D(i, i) = -D(i, i);
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(D);
+  ASSERT_LT(eig.eigenvalues()[1], 0.0);
+  ASSERT_GT(eig.eigenvalues()[2], 0.0);
+  UpperMatrix A;
+  A.n = n;
+  A.col_ptr.push_back(0);
+  for (int j = 0; j < n; ++j) {
+    for (int i = 0; i <= j; ++i) {
+      A.row_idx.push_back(i);
+      A.values.push_back(D(i, j));
+    }
+    A.col_ptr.push_back(static_cast<int>(A.row_idx.size()));
+  }
+  const Eigen::VectorXd b = random_vector(n, 10);
+  Eigen::VectorXd x(n);
+  CholmodOptions options;
+  options.regularize_pivots = true;
+  CholmodSolver solver(options);
+  ASSERT_TRUE(solver.factorize(A));
+  EXPECT_EQ(solver.last_regularized_pivots(), 2);
+  ASSERT_TRUE(solver.solve(b.data(), x.data()));
+  EXPECT_LE(solver.minres_iterations(), 4);
+  EXPECT_LT(relative_error(A, x, b), 1e-9);
+}
+
+TEST(FeLinearSolver, RegularizedPivotsLeaveAPositiveDefiniteFactorBitForBit) {
+  // Where K is positive definite the regularized pass is LAPACK's own factorization: the same
+  // solution to the last bit as without the option, no MINRES.
+  const UpperMatrix A = grid_laplacian(8, 0.01);
+  const Eigen::VectorXd b = random_vector(A.n, 11);
+  Eigen::VectorXd x(A.n), y(A.n);
+  CholmodOptions options;
+  options.regularize_pivots = true;
+  CholmodSolver regularized(options), plain;
+  ASSERT_TRUE(regularized.factorize(A));
+  ASSERT_TRUE(plain.factorize(A));
+  EXPECT_FALSE(regularized.last_was_fallback());
+  EXPECT_EQ(regularized.last_regularized_pivots(), 0);
+  ASSERT_TRUE(regularized.solve(b.data(), x.data()));
+  ASSERT_TRUE(plain.solve(b.data(), y.data()));
+  EXPECT_EQ(regularized.minres_iterations(), 0);
+  for (int i = 0; i < A.n; ++i) ASSERT_EQ(x[i], y[i]) << i;
+}
+
+TEST(FeLinearSolver, TooManyRegularizedPivotsFallBackToTheUniformShift) {
+  // A third of the spectrum negative: far more pivots fail than the limit allows, so the pass
+  // stops there and the σ sequence solves the system as without the option.
+  const UpperMatrix A = grid_laplacian(6, -3.0);
+  const Eigen::VectorXd b = random_vector(A.n, 12);
+  Eigen::VectorXd x(A.n);
+  CholmodOptions options;
+  options.regularize_pivots = true;
+  options.max_regularized_pivots = 4;
+  options.inexact_tolerance = 1e-12;   // an exact answer (LDLᵀ where MINRES stops early)
+  CholmodSolver solver(options);
+  ASSERT_TRUE(solver.factorize(A));
+  EXPECT_GT(solver.last_shift(), 0.0);
+  EXPECT_EQ(solver.last_regularized_pivots(), 0);
+  ASSERT_TRUE(solver.solve(b.data(), x.data()));
+  EXPECT_LT(relative_error(A, x, b), 1e-8);
 }

@@ -50,6 +50,8 @@ pseudo_transient_decay = 0.8
 crawl_window = 12
 forcing_max = 0.001
 shifted_after_indefinite = 1
+regularize_pivots = true
+max_regularized_pivots = 8
 assembly_threads = 2
 divergence_factor = 50.0
 tangent_predictor = false
@@ -95,6 +97,8 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   EXPECT_EQ(f.options.crawl_window, 12);
   EXPECT_DOUBLE_EQ(f.options.forcing_max, 0.001);
   EXPECT_EQ(f.options.shifted_after_indefinite, 1);
+  EXPECT_TRUE(f.options.regularize_pivots);
+  EXPECT_EQ(f.options.max_regularized_pivots, 8);
   EXPECT_EQ(f.options.assembly_threads, 2);
   EXPECT_DOUBLE_EQ(f.options.divergence_factor, 50.0);
   EXPECT_FALSE(f.options.tangent_predictor);
@@ -182,6 +186,9 @@ TEST(FeProblemFile, OtherBadInput) {
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "shifted_after_indefinite = 1", "shifted_after_indefinite = -2"))
                 .find("[solver].shifted_after_indefinite must be >= 0"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "max_regularized_pivots = 8", "max_regularized_pivots = 0"))
+                .find("p.toml:39: [solver].max_regularized_pivots must be >= 1"),
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "assembly_threads = 2", "assembly_threads = -1"))
                 .find("[solver].assembly_threads must be >= 0"),

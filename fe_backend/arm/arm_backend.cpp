@@ -50,6 +50,8 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       else if (key == "no-predictor") o.protocol.solver.tangent_predictor = false;
       else if (key == "quadratic") o.protocol.solver.quadratic_extrapolation = true;
       else if (key == "retry-from-last") o.protocol.solver.retry_from_last_equilibrium = true;
+      else if (key == "regularized-pivots") o.protocol.solver.regularize_pivots = true;
+      else if (key == "uniform-shift") o.protocol.solver.regularize_pivots = false;
       else if (key == "exact-sections") o.exact_sections = true;
       else o.level = parse_mesh_level(key);   // throws listing coarse|medium|fine
     } else if (key == "mesh") {
@@ -110,7 +112,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       throw std::invalid_argument("arm backend: unknown option '" + item +
                                   "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, pieces=, increments=, contact_k=, muscle_contact_k=, "
                                   "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, pt_decay=, crawl=, volumes=nodal|patch, "
-                                  "fibre-frame=mesh|unstretched, no-contact, no-bands, no-muscle-contact, slave-contact-tangent, ls5-path, no-predictor, quadratic, retry-from-last, exact-sections)");
+                                  "fibre-frame=mesh|unstretched, no-contact, no-bands, no-muscle-contact, slave-contact-tangent, regularized-pivots, uniform-shift, ls5-path, no-predictor, quadratic, retry-from-last, exact-sections)");
     }
   }
   if (o.exact_sections && !o.mesh_file.empty())

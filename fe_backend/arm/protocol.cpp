@@ -107,7 +107,10 @@ nlohmann::json StepRecord::to_json() const {
                    {"wall_seconds", wall_seconds},
                    {"assembly_seconds", assembly_seconds},
                    {"factorization_seconds", factorization_seconds},
-                   {"solve_seconds", solve_seconds}};
+                   {"solve_seconds", solve_seconds},
+                   {"factorizations", factorizations},
+                   {"shifted_factorizations", shifted_factorizations},
+                   {"minres_iterations", minres_iterations}};
   if (!deepest_contact.empty()) j["deepest_contact"] = deepest_contact;
   j["max_muscle_penetration_mm"] = max_muscle_penetration_mm;
   j["muscle_nodes_in_contact"] = muscle_nodes_in_contact;
@@ -491,6 +494,9 @@ StepRecord ArmSimulation::run(fe::LoadStep step) {
   rec.assembly_seconds = s.assembly_seconds;
   rec.factorization_seconds = s.factorization_seconds;
   rec.solve_seconds = s.solve_seconds;
+  rec.factorizations = s.factorizations;
+  rec.shifted_factorizations = s.fallback_factorizations;
+  rec.minres_iterations = s.minres_iterations;
   rec.increments = s.increments;
   rec.failed_increments = s.failed_increments;
   rec.message = s.message;
@@ -528,6 +534,9 @@ void add_work(StepRecord& total, const StepRecord& part) {
   total.assembly_seconds += part.assembly_seconds;
   total.factorization_seconds += part.factorization_seconds;
   total.solve_seconds += part.solve_seconds;
+  total.factorizations += part.factorizations;
+  total.shifted_factorizations += part.shifted_factorizations;
+  total.minres_iterations += part.minres_iterations;
 }
 
 void accumulate(StepRecord& total, const StepRecord& part) {

@@ -157,6 +157,11 @@ struct StepRecord {
   double wall_seconds = 0.0;
   // Parts of wall_seconds spent in the FE solver, failed attempts included (fe::StepSummary).
   double assembly_seconds = 0.0, factorization_seconds = 0.0, solve_seconds = 0.0;
+  // Linear-solver work (fe::StepSummary): numeric factorizations, those of an indefinite tangent
+  // (a shifted or regularized factor, fe::CholmodOptions), and the MINRES iterations that solved
+  // with such a factor.
+  int factorizations = 0, shifted_factorizations = 0;
+  long minres_iterations = 0;
   std::string message;                           // failure report
   std::string started_from;                      // the step whose end state it started from, if
                                                  // not the one before it (LS-5: LS-3)

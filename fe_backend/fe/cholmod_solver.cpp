@@ -13,9 +13,7 @@
 #ifdef PRESTRETCH_HAVE_OPENMP
 #include <omp.h>
 #endif
-#ifdef PRESTRETCH_INLINE_SERIAL_OPENMP
 #include <dlfcn.h>
-#endif
 
 #ifdef PRESTRETCH_INLINE_SERIAL_OPENMP
 // With max-active-levels 0 (SerialOpenMP below) libgomp still runs every region as a team of one:
@@ -37,6 +35,113 @@ extern "C" void GOMP_parallel(void (*body)(void*), void* data, unsigned num_thre
   libgomp(body, data, num_threads, flags);
 }
 #endif
+
+namespace {
+
+// Regularized pivots (CholmodOptions::regularize_pivots) for the calling thread: on while the
+// solver's own factorization runs, with the count of the pivots replaced.
+struct PivotRegularization {
+  bool active = false;
+  double floor = 1e-8;
+  int limit = 0;      // more replaced pivots than this end the factorization as failed
+  int replaced = 0;
+};
+thread_local PivotRegularization pivot_regularization;
+
+extern "C" {
+void dtrsm_(const char* side, const char* uplo, const char* transa, const char* diag, const int* m,
+            const int* n, const double* alpha, const double* a, const int* lda, double* b, const int* ldb);
+void dsyrk_(const char* uplo, const char* trans, const int* n, const int* k, const double* alpha,
+            const double* a, const int* lda, const double* beta, double* c, const int* ldc);
+}
+
+// Lower Cholesky factor of the n×n block A (column-major, leading dimension lda) in place, right-
+// looking in panels of 32 columns (the trailing update by OpenBLAS' dtrsm and dsyrk). With
+// `regularize`, a pivot d ≤ floor·|a_jj| (a_jj its diagonal entry as the block came in) becomes
+// max(|d|, floor·|a_jj|), so that L Lᵀ = A + E with E diagonal; returns the pivots replaced. The
+// bound is each pivot's own: a bound relative to the largest diagonal entry of the block would
+// replace the soft tissue's small positive pivots of a block that also holds the hinge angle's
+// row (N·mm/rad, some eight decades larger), hundreds per factorization on the elbow model.
+// Without `regularize`, or at a pivot that is not finite or stays zero, returns −(j + 1) for the
+// first pivot j that fails, as LAPACK's info does.
+int cholesky_block(int n, double* A, int lda, bool regularize, double floor) {
+  auto at = [&](int i, int j) -> double& { return A[i + static_cast<long>(j) * lda]; };
+  thread_local std::vector<double> entry;
+  entry.resize(n);
+  for (int j = 0; j < n; ++j) entry[j] = std::abs(at(j, j));
+  constexpr int kPanel = 32;
+  const double one = 1.0, minus_one = -1.0;
+  int replaced = 0;
+  for (int k0 = 0; k0 < n; k0 += kPanel) {
+    const int kb = std::min(kPanel, n - k0);
+    for (int j = k0; j < k0 + kb; ++j) {
+      double d = at(j, j);
+      if (!std::isfinite(d)) return -(j + 1);
+      const double bound = floor * entry[j];
+      if (!(d > bound) || !(d > 0.0)) {
+        if (!regularize) return -(j + 1);
+        d = std::max(std::abs(d), bound);
+        if (!(d > 0.0)) return -(j + 1);
+        ++replaced;
+      }
+      const double l = std::sqrt(d);
+      at(j, j) = l;
+      for (int i = j + 1; i < k0 + kb; ++i) at(i, j) /= l;
+      for (int c = j + 1; c < k0 + kb; ++c) {
+        const double lc = at(c, j);
+        for (int i = c; i < k0 + kb; ++i) at(i, c) -= at(i, j) * lc;
+      }
+    }
+    const int m = n - k0 - kb;
+    if (m <= 0) continue;
+    dtrsm_("R", "L", "T", "N", &m, &kb, &one, &at(k0, k0), &lda, &at(k0 + kb, k0), &lda);
+    dsyrk_("L", "N", &m, &kb, &minus_one, &at(k0 + kb, k0), &lda, &one, &at(k0 + kb, k0 + kb), &lda);
+  }
+  return replaced;
+}
+
+}  // namespace
+
+// LAPACK's dpotrf, which CHOLMOD's supernodal factorization calls for the diagonal block of each
+// supernode. This definition takes precedence over the library's in the program (as
+// GOMP_parallel's above) and passes every call on to it, except while the solver regularizes
+// pivots on this thread: then a block whose plain factorization fails is restored and factored
+// again with its non-positive pivots replaced (cholesky_block), and the call reports success.
+extern "C" void dpotrf_(const char* uplo, const int* n, double* a, const int* lda, int* info) {
+  using Entry = void (*)(const char*, const int*, double*, const int*, int*);
+  static const Entry lapack = reinterpret_cast<Entry>(dlsym(RTLD_NEXT, "dpotrf_"));
+  PivotRegularization& reg = pivot_regularization;
+  const bool lower = *uplo == 'L' || *uplo == 'l';
+  if (lapack && (!reg.active || !lower)) {
+    lapack(uplo, n, a, lda, info);
+    return;
+  }
+  if (!lower) {   // no LAPACK behind this definition: only CHOLMOD's lower blocks are served
+    *info = -1;
+    return;
+  }
+  thread_local std::vector<double> saved;
+  if (lapack) {
+    saved.resize(static_cast<std::size_t>(*n) * *n);
+    for (int j = 0; j < *n; ++j)
+      std::copy(a + static_cast<long>(j) * *lda + j, a + static_cast<long>(j) * *lda + *n,
+                saved.begin() + static_cast<long>(j) * *n + j);
+    lapack(uplo, n, a, lda, info);
+    if (*info == 0) return;
+    for (int j = 0; j < *n; ++j)
+      std::copy(saved.begin() + static_cast<long>(j) * *n + j, saved.begin() + static_cast<long>(j + 1) * *n,
+                a + static_cast<long>(j) * *lda + j);
+  }
+  const int r = cholesky_block(*n, a, *lda, reg.active, reg.floor);
+  if (r < 0) {
+    *info = -r;
+    return;
+  }
+  reg.replaced += r;
+  // Past the limit the factor is not wanted (the uniform shift takes over): fail here, where
+  // CHOLMOD stops at once, rather than finish it.
+  *info = reg.replaced > reg.limit ? 1 : 0;
+}
 
 namespace prestretch::fe {
 
@@ -127,6 +232,7 @@ struct CholmodSolver::Impl {
   double shift_hint = 0.0;           // the σ of the last shifted factor
   int last_minres_iterations = 0;    // of the last MINRES with a shifted factor
   int skip_plain = 0;   // plain attempts still to skip (CholmodOptions::shifted_after_indefinite)
+  long* llt_attempts = nullptr;   // the solver's count of supernodal passes
 
   Impl() {
     cholmod_start(&common);
@@ -231,12 +337,19 @@ struct CholmodSolver::Impl {
     return L != nullptr;
   }
 
-  bool factor_llt(const double* x) {
+  // With regularize (CholmodOptions::regularize_pivots), *replaced gets the pivots replaced.
+  bool factor_llt(const double* x, bool regularize = false, double floor = 0.0, int limit = 0,
+                  int* replaced = nullptr) {
     double* values = static_cast<double*>(permuted->x);
     const std::size_t nnz = to_permuted.size();
     for (std::size_t q = 0; q < nnz; ++q) values[to_permuted[q]] = x[q];
     const SerialOpenMP serial;
+    if (llt_attempts) ++*llt_attempts;
+    PivotRegularization& reg = pivot_regularization;
+    reg = PivotRegularization{regularize, floor, limit, 0};
     const int ok = cholmod_factorize(permuted, L, &common);
+    if (replaced) *replaced = reg.replaced;
+    reg.active = false;
     return ok && common.status == CHOLMOD_OK && L->minor == L->n;
   }
 
@@ -344,6 +457,7 @@ struct CholmodSolver::Impl {
 CholmodSolver::CholmodSolver(CholmodOptions options)
     : impl_(std::make_unique<Impl>()), options_(options) {
   impl_->shift_hint = options_.initial_shift;
+  impl_->llt_attempts = &llt_attempts_;
 }
 CholmodSolver::~CholmodSolver() = default;
 
@@ -370,6 +484,7 @@ bool CholmodSolver::begin_factorization(const UpperMatrix& M) {
   ++factorizations_;
   last_fallback_ = false;
   last_shift_ = 0.0;
+  last_regularized_ = 0;
   message_.clear();
   if (!s.L) {
     if (!s.analyse()) {
@@ -405,15 +520,35 @@ bool CholmodSolver::factorize_now(const UpperMatrix& M) {
   if (!begin_factorization(M)) return false;
   Impl& s = *impl_;
   double* values = const_cast<double*>(M.values.data());
-  const bool skipped = s.skip_plain > 0;
+  if (options_.regularize_pivots) {
+    // One pass: the plain factor where K is positive definite, else that of K + E (options).
+    int replaced = 0;
+    const bool ok = s.factor_llt(values, true, options_.pivot_floor, options_.max_regularized_pivots, &replaced);
+    if (ok && replaced == 0) {
+      s.active = Impl::Active::llt;
+      return true;
+    }
+    last_fallback_ = true;
+    ++fallbacks_;
+    s.K.values = M.values;   // K itself for MINRES
+    if (ok && replaced <= options_.max_regularized_pivots) {
+      last_regularized_ = replaced;
+      regularized_ += replaced;
+      s.active = Impl::Active::shifted;
+      return true;
+    }
+  }
+  const bool skipped = !options_.regularize_pivots && s.skip_plain > 0;
   if (skipped) {
     --s.skip_plain;
-  } else if (s.factor_llt(values)) {
+  } else if (!options_.regularize_pivots && s.factor_llt(values)) {
     s.active = Impl::Active::llt;
     return true;
   }
-  last_fallback_ = true;
-  ++fallbacks_;
+  if (!options_.regularize_pivots) {
+    last_fallback_ = true;
+    ++fallbacks_;
+  }
 
   // Not positive definite: factor K + σ diag|K| for the smallest σ of a geometric sequence that
   // makes it so, and keep K for MINRES.
@@ -427,7 +562,7 @@ bool CholmodSolver::factorize_now(const UpperMatrix& M) {
                             : s.shift_hint;
   if (factor_smallest_shift(M, sigma0)) {
     s.active = Impl::Active::shifted;
-    if (!skipped) s.skip_plain = options_.shifted_after_indefinite;
+    if (!skipped && !options_.regularize_pivots) s.skip_plain = options_.shifted_after_indefinite;
     s.shift_hint = last_shift_;
     s.A->x = values;
     return true;

@@ -44,6 +44,20 @@ struct CholmodOptions {
   // meets the failing pivot, but where the next tangent is positive definite after all, the
   // skip replaces its exact solve by MINRES (docs/fe.md §3 measures both).
   int shifted_after_indefinite = 0;
+  // Regularized pivots: the supernodal factorization of K replaces each pivot d ≤ ε·max|A_jj|
+  // of a supernode's diagonal block by max(|d|, ε·max|A_jj|) and goes on, so one pass gives the
+  // Cholesky factor of K + E, E diagonal with r nonzeros (r the pivots replaced; the block is
+  // first factored as it is and only redone where that fails, so positive definite tangents get
+  // the plain factor bit for bit). MINRES with that factor as the preconditioner meets an
+  // operator P⁻¹K that differs from the identity in a subspace of rank r and converges in r + 1
+  // iterations in exact arithmetic, however large E. An indefinite tangent with a few negative
+  // eigenvalues then costs one factorization and a few MINRES iterations, against a failed
+  // attempt, the shifted factorizations of the σ sequence and MINRES with a preconditioner that
+  // σ diag|K| spoils for every row (σ up to 10 on the elbow model, docs/fe.md §3). Where more
+  // than `max_regularized_pivots` are replaced, or the pass fails, the uniform shift follows.
+  bool regularize_pivots = false;
+  int max_regularized_pivots = 16;
+  double pivot_floor = 1e-8;   // ε
   // Factor reuse (above). A reused MINRES may run as long as it is cheaper than a new factor:
   // the iterations the factor needed on its own tangent plus (last factorization time) / (time
   // per MINRES iteration), measured as the solver runs, at most reuse_max_iterations. When it
@@ -85,6 +99,10 @@ class CholmodSolver {
   double last_shift() const { return last_shift_; }  // σ of the last factorization (0: none)
   long minres_iterations() const { return minres_iterations_; }   // total over all solves
   int damped_steps() const { return damped_steps_; }  // shifted solves taken for a stalled MINRES
+  // Pivots the last factorization replaced (CholmodOptions::regularize_pivots), over all.
+  int last_regularized_pivots() const { return last_regularized_; }
+  long regularized_pivots() const { return regularized_; }
+  long llt_attempts() const { return llt_attempts_; }   // supernodal passes, failed ones included
   const std::string& message() const { return message_; }
   long factor_nonzeros() const;                       // nnz(L) of the Cholesky factor
   std::string ordering() const;                       // ordering CHOLMOD chose
@@ -99,6 +117,8 @@ class CholmodSolver {
   double last_shift_ = 0.0;
   long minres_iterations_ = 0;
   int damped_steps_ = 0;
+  int last_regularized_ = 0;
+  long regularized_ = 0, llt_attempts_ = 0;
   std::string message_;
 
   bool factorize_now(const UpperMatrix& M);

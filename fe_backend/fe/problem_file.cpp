@@ -366,7 +366,8 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
                      "pseudo_transient_iterations", "pseudo_transient_sticky",
                      "pseudo_transient_decay", "reuse_factorization", "max_hinge_step_deg",
                      "max_turn_per_increment_deg",
-                     "forcing_max", "shifted_after_indefinite", "assembly_threads",
+                     "forcing_max", "shifted_after_indefinite", "regularize_pivots",
+                     "max_regularized_pivots", "assembly_threads",
                      "divergence_factor"},
                  "[solver]");
     SolverOptions& o = out.options;
@@ -413,6 +414,11 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
         r.integer(t, "shifted_after_indefinite", o.shifted_after_indefinite, "[solver]");
     if (o.shifted_after_indefinite < 0)
       r.fail(t.get("shifted_after_indefinite"), "[solver].shifted_after_indefinite must be >= 0");
+    o.regularize_pivots = r.boolean(t, "regularize_pivots", o.regularize_pivots, "[solver]");
+    o.max_regularized_pivots =
+        r.integer(t, "max_regularized_pivots", o.max_regularized_pivots, "[solver]");
+    if (o.max_regularized_pivots < 1)
+      r.fail(t.get("max_regularized_pivots"), "[solver].max_regularized_pivots must be >= 1");
     o.divergence_factor = r.number_or(t, "divergence_factor", o.divergence_factor, "[solver]");
     if (o.divergence_factor < 0.0 || (o.divergence_factor > 0.0 && o.divergence_factor <= 1.0))
       r.fail(t.get("divergence_factor"), "[solver].divergence_factor must be > 1 (0: off)");

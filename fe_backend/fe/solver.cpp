@@ -589,6 +589,8 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
   CholmodOptions linear_options;
   linear_options.reuse_factor = options.reuse_factorization;
   linear_options.shifted_after_indefinite = options.shifted_after_indefinite;
+  linear_options.regularize_pivots = options.regularize_pivots;
+  linear_options.max_regularized_pivots = options.max_regularized_pivots;
   CholmodSolver linear(linear_options);
   NewtonSolver newton(assembler, linear, options);
   NewtonContext& ctx = newton.context();

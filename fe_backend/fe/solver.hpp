@@ -112,6 +112,10 @@ struct SolverOptions {
   // After an indefinite tangent, factor this many more shifted without a plain attempt first
   // (CholmodOptions::shifted_after_indefinite).
   int shifted_after_indefinite = 0;
+  // Factor indefinite tangents in one pass with their non-positive pivots replaced, and solve
+  // them by MINRES with that factor (CholmodOptions::regularize_pivots).
+  bool regularize_pivots = false;
+  int max_regularized_pivots = 16;
   // Solve a Newton tangent by MINRES preconditioned with the previous tangent's factor while that
   // converges in a few iterations, instead of factoring every tangent (CholmodOptions).
   bool reuse_factorization = false;
