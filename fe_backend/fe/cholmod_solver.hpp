@@ -44,8 +44,9 @@ struct CholmodOptions {
   // meets the failing pivot, but where the next tangent is positive definite after all, the
   // skip replaces its exact solve by MINRES (docs/fe.md §3 measures both).
   int shifted_after_indefinite = 0;
-  // Regularized pivots: the supernodal factorization of K replaces each pivot d ≤ ε·max|A_jj|
-  // of a supernode's diagonal block by max(|d|, ε·max|A_jj|) and goes on, so one pass gives the
+  // Regularized pivots: the supernodal factorization of K replaces each pivot d ≤ ε|a_jj| of a
+  // supernode's diagonal block (a_jj the entry as the block comes in) by max(|d|, ε|a_jj|) and
+  // goes on (cholmod_solver.cpp, dpotrf_), so one pass gives the
   // Cholesky factor of K + E, E diagonal with r nonzeros (r the pivots replaced; the block is
   // first factored as it is and only redone where that fails, so positive definite tangents get
   // the plain factor bit for bit). MINRES with that factor as the preconditioner meets an
@@ -55,6 +56,7 @@ struct CholmodOptions {
   // attempt, the shifted factorizations of the σ sequence and MINRES with a preconditioner that
   // σ diag|K| spoils for every row (σ up to 10 on the elbow model, docs/fe.md §3). Where more
   // than `max_regularized_pivots` are replaced, or the pass fails, the uniform shift follows.
+  // With it, shifted_after_indefinite has no use and is ignored.
   bool regularize_pivots = false;
   int max_regularized_pivots = 16;
   double pivot_floor = 1e-8;   // ε
@@ -99,7 +101,7 @@ class CholmodSolver {
   double last_shift() const { return last_shift_; }  // σ of the last factorization (0: none)
   long minres_iterations() const { return minres_iterations_; }   // total over all solves
   int damped_steps() const { return damped_steps_; }  // shifted solves taken for a stalled MINRES
-  // Pivots the last factorization replaced (CholmodOptions::regularize_pivots), over all.
+  // Pivots replaced (CholmodOptions::regularize_pivots) by the last factorization, by all.
   int last_regularized_pivots() const { return last_regularized_; }
   long regularized_pivots() const { return regularized_; }
   long llt_attempts() const { return llt_attempts_; }   // supernodal passes, failed ones included
