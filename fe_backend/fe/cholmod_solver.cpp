@@ -232,7 +232,7 @@ struct CholmodSolver::Impl {
   double shift_hint = 0.0;           // the σ of the last shifted factor
   int last_minres_iterations = 0;    // of the last MINRES with a shifted factor
   int skip_plain = 0;   // plain attempts still to skip (CholmodOptions::shifted_after_indefinite)
-  long* llt_attempts = nullptr;   // the solver's count of supernodal passes
+  long llt_attempts = 0;   // supernodal passes, failed ones included
 
   Impl() {
     cholmod_start(&common);
@@ -344,7 +344,7 @@ struct CholmodSolver::Impl {
     const std::size_t nnz = to_permuted.size();
     for (std::size_t q = 0; q < nnz; ++q) values[to_permuted[q]] = x[q];
     const SerialOpenMP serial;
-    if (llt_attempts) ++*llt_attempts;
+    ++llt_attempts;
     PivotRegularization& reg = pivot_regularization;
     reg = PivotRegularization{regularize, floor, limit, 0};
     const int ok = cholmod_factorize(permuted, L, &common);
@@ -457,9 +457,10 @@ struct CholmodSolver::Impl {
 CholmodSolver::CholmodSolver(CholmodOptions options)
     : impl_(std::make_unique<Impl>()), options_(options) {
   impl_->shift_hint = options_.initial_shift;
-  impl_->llt_attempts = &llt_attempts_;
 }
 CholmodSolver::~CholmodSolver() = default;
+
+long CholmodSolver::llt_attempts() const { return impl_->llt_attempts; }
 
 long CholmodSolver::factor_nonzeros() const {
   if (!impl_->L) return 0;
@@ -520,35 +521,30 @@ bool CholmodSolver::factorize_now(const UpperMatrix& M) {
   if (!begin_factorization(M)) return false;
   Impl& s = *impl_;
   double* values = const_cast<double*>(M.values.data());
+  bool skipped = false;
   if (options_.regularize_pivots) {
-    // One pass: the plain factor where K is positive definite, else that of K + E (options).
+    // One pass: the plain factor where K is positive definite, else that of K + E (options);
+    // the pass fails where more pivots than the limit would be replaced.
     int replaced = 0;
-    const bool ok = s.factor_llt(values, true, options_.pivot_floor, options_.max_regularized_pivots, &replaced);
-    if (ok && replaced == 0) {
-      s.active = Impl::Active::llt;
+    if (s.factor_llt(values, true, options_.pivot_floor, options_.max_regularized_pivots, &replaced)) {
+      if (replaced > 0) {
+        last_fallback_ = true;
+        ++fallbacks_;
+        last_regularized_ = replaced;
+        s.K.values = M.values;   // K itself for MINRES
+      }
+      s.active = replaced > 0 ? Impl::Active::shifted : Impl::Active::llt;
       return true;
     }
-    last_fallback_ = true;
-    ++fallbacks_;
-    s.K.values = M.values;   // K itself for MINRES
-    if (ok && replaced <= options_.max_regularized_pivots) {
-      last_regularized_ = replaced;
-      regularized_ += replaced;
-      s.active = Impl::Active::shifted;
-      return true;
-    }
-  }
-  const bool skipped = !options_.regularize_pivots && s.skip_plain > 0;
-  if (skipped) {
+  } else if (s.skip_plain > 0) {
     --s.skip_plain;
-  } else if (!options_.regularize_pivots && s.factor_llt(values)) {
+    skipped = true;
+  } else if (s.factor_llt(values)) {
     s.active = Impl::Active::llt;
     return true;
   }
-  if (!options_.regularize_pivots) {
-    last_fallback_ = true;
-    ++fallbacks_;
-  }
+  last_fallback_ = true;
+  ++fallbacks_;
 
   // Not positive definite: factor K + σ diag|K| for the smallest σ of a geometric sequence that
   // makes it so, and keep K for MINRES.

@@ -101,10 +101,9 @@ class CholmodSolver {
   double last_shift() const { return last_shift_; }  // σ of the last factorization (0: none)
   long minres_iterations() const { return minres_iterations_; }   // total over all solves
   int damped_steps() const { return damped_steps_; }  // shifted solves taken for a stalled MINRES
-  // Pivots replaced (CholmodOptions::regularize_pivots) by the last factorization, by all.
+  // Pivots the last factorization replaced (CholmodOptions::regularize_pivots).
   int last_regularized_pivots() const { return last_regularized_; }
-  long regularized_pivots() const { return regularized_; }
-  long llt_attempts() const { return llt_attempts_; }   // supernodal passes, failed ones included
+  long llt_attempts() const;   // supernodal passes, failed ones included
   const std::string& message() const { return message_; }
   long factor_nonzeros() const;                       // nnz(L) of the Cholesky factor
   std::string ordering() const;                       // ordering CHOLMOD chose
@@ -120,7 +119,6 @@ class CholmodSolver {
   long minres_iterations_ = 0;
   int damped_steps_ = 0;
   int last_regularized_ = 0;
-  long regularized_ = 0, llt_attempts_ = 0;
   std::string message_;
 
   bool factorize_now(const UpperMatrix& M);
