@@ -2,8 +2,8 @@
 // patch volume averaging, rigid hinge included), threaded against one-thread assembly, the
 // scatter tables against searched columns, patch test, rigid rotation, hinge lever against a
 // hand calculation and against global moment balance, quadratic convergence of Newton, the
-// pseudo-transient continuation, inexact Newton steps and the tangent predictor against Newton's
-// equilibrium without them, the crawl and divergence tests, and a clean failure report for an
+// pseudo-transient continuation, inexact Newton steps, the tangent predictor and following frames
+// against Newton's equilibrium without them, the crawl and divergence tests, and a clean failure report for an
 // impossible load.
 #include <gtest/gtest.h>
 
@@ -185,6 +185,58 @@ TEST(FeAssembly, TangentMatchesFiniteDifferencesInAngleMode) {
             1e-6 * Kfd.cwiseAbs().maxCoeff());
   EXPECT_EQ(Ka.col(t).head(n).cwiseAbs().maxCoeff(), 0.0);
   EXPECT_GT(Ka(t, t), 0.0);
+}
+
+// Following frames (RigidHinge::follow_length): the nodes within 12 mm of the carried end of the
+// 20 mm bar are solved for in frames turned by w θ. The tangent of that change of variables
+// (Jᵀ K J and the second derivatives of x against the residual) against finite differences of its
+// residual, in both hinge modes and both volume averagings; every non-zero in the pattern; and the
+// unknowns of a displacement field give that field back.
+TEST(FeAssembly, FollowingFramesTangentMatchesFiniteDifferences) {
+  for (VolumeAveraging averaging : kBothAveragings)
+    for (HingeMode mode : {HingeMode::moment, HingeMode::angle}) {
+      SCOPED_TRACE(std::string(to_string(averaging)) + (mode == HingeMode::moment ? " moment" : " angle"));
+      Problem p = hinged_bar_problem();
+      p.volume_averaging = averaging;
+      p.hinge->follow_length = 12.0;
+      const Assembler as(p);
+      // The carried end is x = 20; nodes at x = 15 and 10 follow (w = 1 − d/12 from their
+      // distance along the edges), those at x <= 5 do not, nor the fixed ones.
+      ASSERT_GT(as.following_nodes(), 0);
+      for (int a = 0; a < p.mesh.num_nodes(); ++a) {
+        const double X = p.mesh.nodes(0, a), w = as.follow_weight(a);
+        if (X > 19.999 || X < 6.0) EXPECT_EQ(w, 0.0) << "node " << a << " at x = " << X;
+        if (X > 14.0 && X < 16.0) EXPECT_GT(w, 0.4) << "node " << a;
+        EXPECT_GE(w, 0.0);
+        EXPECT_LT(w, 1.0);
+      }
+      std::mt19937_64 rng(11);
+      const LoadValues loads = active_loads(p, mode);
+      const Eigen::VectorXd z =
+          random_state(as, 0.15, mode == HingeMode::moment ? 0.35 : loads.hinge_angle, rng);
+      UpperMatrix K = as.pattern();
+      ASSERT_TRUE(as.tangent(z, loads, K));
+      const Eigen::MatrixXd Ka = K.dense();
+      const Eigen::MatrixXd Kfd = fd_tangent(as, z, loads, 1e-6);
+      const double scale = Kfd.cwiseAbs().maxCoeff();
+      const int t = as.theta_equation();
+      if (mode == HingeMode::moment) {
+        EXPECT_LT((Ka - Kfd).cwiseAbs().maxCoeff(), 1e-6 * scale);
+        EXPECT_LT((Ka.col(t) - Kfd.col(t)).cwiseAbs().maxCoeff(),
+                  1e-6 * std::max(1.0, Kfd.col(t).cwiseAbs().maxCoeff()));
+      } else {
+        EXPECT_LT((Ka.topLeftCorner(t, t) - Kfd.topLeftCorner(t, t)).cwiseAbs().maxCoeff(), 1e-6 * scale);
+      }
+      for (int j = 0; j < Kfd.cols(); ++j)
+        for (int i = 0; i <= j; ++i)
+          if (std::abs(Kfd(i, j)) > 1e-7 * scale) EXPECT_GE(K.find(i, j), 0) << i << "," << j;
+      // positions ∘ unknowns is the identity on the free nodes.
+      Eigen::Matrix3Xd x;
+      as.positions(z, loads, x);
+      const Eigen::Matrix3Xd u = x - p.mesh.nodes;
+      const Eigen::VectorXd z_back = as.unknowns(u, as.theta(z));
+      EXPECT_LT((z_back - z).cwiseAbs().maxCoeff(), 1e-12);
+    }
 }
 
 TEST(FeAssembly, ThreadedAssemblyMatchesOneThread) {
@@ -488,6 +540,47 @@ TEST(FeSolver, HingeMomentBalancesSupportReactions) {
   // Lever: the bar pulls along −x with |F| ≈ M / 15 mm (small rotation, bar axis 15 mm below).
   EXPECT_NEAR(-reaction.x(), 30.0 / 15.0, 0.05 * 2.0);
   EXPECT_LT(std::abs(state.hinge_angle), 0.1);
+}
+
+// The bar on the hinge above, with the nodes within 25 mm of the insertion in following frames:
+// the same equilibrium (a change of variables), here to 1e-8 mm, in moment mode and after a
+// switch to angle mode.
+TEST(FeSolver, FollowingFramesReachTheSameEquilibrium) {
+  Problem p;
+  p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(40, 4, 4), 8, 2, 2);
+  RegionSetup r = solid_region();
+  r.fibre = Eigen::Vector3d::UnitX();
+  r.material = MaterialParameters::tendon();
+  p.regions = {r};
+  DirichletCondition fix;
+  fix.node_set = "xmin";
+  p.dirichlet = {fix};
+  RigidHinge hinge;
+  hinge.node_set = "xmax";
+  hinge.axis_point = Eigen::Vector3d(40, 2 + 15.0, 2);
+  hinge.axis_direction = Eigen::Vector3d::UnitZ();
+  p.hinge = hinge;
+  LoadStep turn;
+  turn.hinge_moment = 300.0;   // N·mm
+  turn.increments = 2;
+  LoadStep hold;
+  hold.hinge_angle = -0.05;
+  hold.increments = 2;
+  p.steps = {turn, hold};
+  SolverOptions options;
+  options.residual_tolerance = 1e-12;
+  options.absolute_residual_tolerance = 1e-11;
+  State plain, following;
+  const SolveSummary a = solve(p, options, &plain);
+  ASSERT_TRUE(a.converged) << a.report();
+  p.hinge->follow_length = 25.0;
+  ASSERT_GT(Assembler(p).following_nodes(), 0);
+  const SolveSummary b = solve(p, options, &following);
+  ASSERT_TRUE(b.converged) << b.report();
+  EXPECT_GT(std::abs(a.steps[0].hinge_angle), 0.05);
+  EXPECT_NEAR(b.steps[0].hinge_angle, a.steps[0].hinge_angle, 1e-10);
+  EXPECT_NEAR(b.steps[1].hinge_moment, a.steps[1].hinge_moment, 1e-8 * std::abs(a.steps[1].hinge_moment));
+  EXPECT_LT((following.displacement - plain.displacement).cwiseAbs().maxCoeff(), 1e-8);
 }
 
 namespace {

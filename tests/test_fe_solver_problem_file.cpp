@@ -216,6 +216,24 @@ TEST(FeProblemFile, OtherBadInput) {
 }
 
 // The spindle generator with its section profile; a profile it does not know names the line.
+TEST(FeProblemFile, HingeTakesTheFollowingFramesLength) {
+  const std::string hinged = replace(kValid, "[[traction]]", R"([hinge]
+set = "xmax"
+axis_point = [12.0, 5.0, 1.0]
+axis_direction = [0.0, 0.0, 1.0]
+follow_length = 4.5
+
+[[traction]])");
+  const Problem p = parse_problem(hinged, "p.toml").problem;
+  ASSERT_TRUE(p.hinge.has_value());
+  EXPECT_EQ(p.hinge->follow_length, 4.5);
+  EXPECT_EQ(parse_problem(replace(hinged, "follow_length = 4.5\n", ""), "p.toml").problem.hinge->follow_length, 0.0);
+  EXPECT_NE(error_of(replace(hinged, "follow_length = 4.5", "follow_length = -1.0"))
+                .find("p.toml:22: [hinge].follow_length must be >= 0"),
+            std::string::npos)
+      << error_of(replace(hinged, "follow_length = 4.5", "follow_length = -1.0"));
+}
+
 TEST(FeProblemFile, SpindleGeneratorTakesTheSectionProfile) {
   std::string spindle = R"([mesh]
 generator = "spindle"

@@ -300,6 +300,7 @@ fe::Problem arm_problem(const ArmModel& model, const ProtocolOptions& options) {
   h.angle_min = rad(options.theta_min_deg - model.theta_ini_deg);
   h.angle_max = rad(options.theta_max_deg - model.theta_ini_deg);
   h.stop_stiffness = options.stop_stiffness_Nmm_per_rad;
+  h.follow_length = options.follow_length_mm;
   p.hinge = h;
 
   // Contact candidates: boundary nodes that are neither tied to a bone nor already inside the

@@ -68,6 +68,10 @@ struct ProtocolOptions {
   // The muscle contact's tangent with the master triangles' turning (fe/surface_contact.hpp);
   // false: the slave-node approximation (flag slave-contact-tangent).
   bool exact_contact_tangent = true;
+  // Following frames (fe::RigidHinge::follow_length, mm; 0: off; backend key follow_mm): the
+  // muscle nodes within this distance of the forearm's attachments turn with the hinge in the
+  // Newton unknowns (docs/fe.md §2).
+  double follow_length_mm = 0.0;
   double muscle_contact_stiffness = 0.0;         // N/mm per node; 0: contact_stiffness
   double muscle_contact_search_mm = 20.0;
   double muscle_contact_max_depth_mm = 1.5;

@@ -5,6 +5,9 @@
 #include <algorithm>
 #include <cmath>
 #include <exception>
+#include <functional>
+#include <queue>
+#include <unordered_map>
 #include <stdexcept>
 #include <thread>
 
@@ -199,6 +202,7 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
   for (int& q : equation_)
     if (q == 0) q = num_equations_++;
   if (problem.hinge) theta_equation_ = num_equations_++;
+  follow_weights();
 
   // Surface-contact candidates where the solve starts: each couples a slave node to the three
   // nodes of a master triangle.
@@ -253,7 +257,8 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
     }
     std::sort(stencil.begin(), stencil.end());
     bool near_carried = false;
-    for (int c : stencil) near_carried = near_carried || carried_[c];
+    // A following node's frame turns with θ: its neighbours' equations couple to θ through it.
+    for (int c : stencil) near_carried = near_carried || carried_[c] || follow_weight(c) > 0.0;
     if (near_carried) touches_carried[b] = 1;
     for (int cb = 0; cb < 3; ++cb) {
       const int j = equation_[3 * b + cb];
@@ -280,8 +285,10 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
     for (std::size_t s = 0; s < search.slaves().size(); ++s)
       for (int q = search.candidate_ptr()[s]; q < search.candidate_ptr()[s + 1]; ++q)
         for (int a : search.faces()[search.candidates()[q]]) {
-          couple(search.slaves()[s], a);
-          couple(a, search.slaves()[s]);
+          const int slave = search.slaves()[s];
+          couple(slave, a);
+          couple(a, slave);
+          if (follow_weight(slave) > 0.0 || follow_weight(a) > 0.0) touches_carried[slave] = touches_carried[a] = 1;
         }
   if (theta_equation_ >= 0) {
     auto& col = columns[theta_equation_];
@@ -309,6 +316,134 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
   }
   pattern_.values.assign(pattern_.row_idx.size(), 0.0);
   build_scatter_tables();
+  build_follow_blocks();
+}
+
+void Assembler::follow_weights() {
+  follow_weight_.clear();
+  following_.clear();
+  if (!problem_.hinge || !(problem_.hinge->follow_length > 0.0)) return;
+  const Mesh& mesh = problem_.mesh;
+  const int nn = mesh.num_nodes();
+  const double length = problem_.hinge->follow_length;
+  std::vector<std::vector<std::pair<int, double>>> edges(nn);
+  for (const auto& t : mesh.tets)
+    for (int i = 0; i < 4; ++i)
+      for (int j = i + 1; j < 4; ++j) {
+        const double l = (mesh.nodes.col(t[i]) - mesh.nodes.col(t[j])).norm();
+        edges[t[i]].emplace_back(t[j], l);
+        edges[t[j]].emplace_back(t[i], l);
+      }
+  // Distances from the carried set along the edges (Dijkstra from all carried nodes), up to
+  // `length`.
+  std::vector<double> d(nn, length);
+  using Entry = std::pair<double, int>;
+  std::priority_queue<Entry, std::vector<Entry>, std::greater<Entry>> queue;
+  for (int a = 0; a < nn; ++a)
+    if (carried_[a]) {
+      d[a] = 0.0;
+      queue.emplace(0.0, a);
+    }
+  while (!queue.empty()) {
+    const auto [da, a] = queue.top();
+    queue.pop();
+    if (da > d[a]) continue;
+    for (const auto& [b, l] : edges[a])
+      if (da + l < d[b]) {
+        d[b] = da + l;
+        queue.emplace(d[b], b);
+      }
+  }
+  follow_weight_.assign(nn, 0.0);
+  for (int a = 0; a < nn; ++a) {
+    const bool free = equation_[3 * a] >= 0 && equation_[3 * a + 1] >= 0 && equation_[3 * a + 2] >= 0;
+    if (carried_[a] || !free || !(d[a] < length)) continue;
+    follow_weight_[a] = 1.0 - d[a] / length;
+    following_.push_back(a);
+  }
+}
+
+void Assembler::build_follow_blocks() {
+  follow_blocks_.clear();
+  theta_position_.clear();
+  if (following_.empty()) return;
+  const int nn = problem_.mesh.num_nodes();
+  std::vector<int> node_of(num_equations_, -1), component_of(num_equations_, -1);
+  for (int a = 0; a < nn; ++a)
+    for (int c = 0; c < 3; ++c)
+      if (equation_[3 * a + c] >= 0) {
+        node_of[equation_[3 * a + c]] = a;
+        component_of[equation_[3 * a + c]] = c;
+      }
+  std::unordered_map<long long, int> index;
+  for (int j = 0; j < pattern_.n; ++j) {
+    const int b = node_of[j];
+    if (b < 0) continue;   // the θ column
+    for (int p = pattern_.col_ptr[j]; p < pattern_.col_ptr[j + 1]; ++p) {
+      const int a = node_of[pattern_.row_idx[p]];
+      if (a < 0 || (follow_weight(a) == 0.0 && follow_weight(b) == 0.0)) continue;
+      const long long key = static_cast<long long>(a) * nn + b;
+      auto [it, added] = index.emplace(key, static_cast<int>(follow_blocks_.size()));
+      if (added) {
+        FollowBlock block;
+        block.a = a;
+        block.b = b;
+        block.position.fill(-1);
+        follow_blocks_.push_back(block);
+      }
+      follow_blocks_[it->second].position[component_of[pattern_.row_idx[p]] + 3 * component_of[j]] = p;
+    }
+  }
+  theta_position_.assign(num_equations_, -1);
+  for (int p = pattern_.col_ptr[theta_equation_]; p < pattern_.col_ptr[theta_equation_ + 1]; ++p)
+    theta_position_[pattern_.row_idx[p]] = p;
+}
+
+Eigen::Matrix3d Assembler::follow_rotation(int node, double theta) const {
+  return rotation(axis_n_, follow_weight_[node] * theta);
+}
+
+// K = Jᵀ K_x J + Σ_a r_a · ∂²x_a/∂z² for the following frames, in place (K holds K_x on entry:
+// the tangent in the free displacements and θ, carried nodes already mapped through θ). J is the
+// identity but for a following node a: ∂x_a/∂v_a = R_a, ∂x_a/∂θ = g_a = w_a n × (x_a − c); the
+// second derivatives are ∂²x_a/∂θ² = w_a² n × (n × (x_a − c)) and ∂²x_a/∂θ∂v_a = w_a [n]× R_a.
+void Assembler::to_following_frames(const Eigen::VectorXd& z, const Eigen::Matrix3Xd& x,
+                                    const Eigen::Matrix3Xd& r, bool moment_mode, UpperMatrix& K) const {
+  const double th = theta(z);
+  const int t = theta_equation_;
+  std::vector<Eigen::Matrix3d> rot(follow_weight_.size(), Eigen::Matrix3d::Identity());
+  for (int a : following_) rot[a] = follow_rotation(a, th);
+  if (moment_mode) {
+    // The θ column from the untransformed values: Jᵀ K_x ĝ, ĝ = J's θ column.
+    Eigen::VectorXd g = Eigen::VectorXd::Zero(K.n), y(K.n);
+    g[t] = 1.0;
+    for (int a : following_)
+      g.segment<3>(equation_[3 * a]) = follow_weight_[a] * axis_n_.cross(x.col(a) - axis_c_);
+    K.multiply(g.data(), y.data());
+    double tt = g.dot(y);
+    for (int a : following_) {
+      const int i0 = equation_[3 * a];
+      const double w = follow_weight_[a];
+      const Eigen::Vector3d ra = r.col(a), arm = x.col(a) - axis_c_;
+      y.segment<3>(i0) = rot[a].transpose() * (Eigen::Vector3d(y.segment<3>(i0)) - w * axis_n_.cross(ra));
+      tt += w * w * axis_n_.cross(axis_n_.cross(arm)).dot(ra);
+    }
+    for (int i = 0; i < K.n; ++i)
+      if (i != t && theta_position_[i] >= 0) K.values[theta_position_[i]] = y[i];
+    K.values[theta_position_[t]] = tt;
+  }
+  for (const FollowBlock& block : follow_blocks_) {
+    Eigen::Matrix3d B;
+    for (int s = 0; s < 3; ++s)
+      for (int q = 0; q < 3; ++q) {
+        int p = block.position[q + 3 * s];
+        if (p < 0 && block.a == block.b) p = block.position[s + 3 * q];   // the stored upper half
+        B(q, s) = p >= 0 ? K.values[p] : 0.0;
+      }
+    const Eigen::Matrix3d T = rot[block.a].transpose() * B * rot[block.b];
+    for (int k = 0; k < 9; ++k)
+      if (block.position[k] >= 0) K.values[block.position[k]] = T.data()[k];
+  }
 }
 
 void Assembler::build_scatter_tables() {
@@ -403,6 +538,9 @@ void Assembler::positions(const Eigen::VectorXd& z, const LoadValues& loads,
     const Eigen::Matrix3d R = rotation(axis_n_, theta(z));
     for (int a = 0; a < mesh.num_nodes(); ++a)
       if (carried_[a]) x.col(a) = axis_c_ + R * (mesh.nodes.col(a) - axis_c_);
+    for (int a : following_)
+      x.col(a) = axis_c_ + follow_rotation(a, theta(z)) *
+                               (mesh.nodes.col(a) - axis_c_ + z.segment<3>(equation_[3 * a]));
   }
 }
 
@@ -414,6 +552,12 @@ Eigen::VectorXd Assembler::unknowns(const Eigen::Matrix3Xd& displacement, double
       if (q >= 0 && displacement.cols() > a) z[q] = displacement(c, a);
     }
   if (theta_equation_ >= 0) z[theta_equation_] = theta;
+  for (int a : following_)
+    if (displacement.cols() > a) {
+      const Eigen::Vector3d X = problem_.mesh.nodes.col(a);
+      z.segment<3>(equation_[3 * a]) =
+          follow_rotation(a, theta).transpose() * (X + displacement.col(a) - axis_c_) - (X - axis_c_);
+    }
   return z;
 }
 
@@ -668,22 +812,7 @@ bool Assembler::residual(const Eigen::VectorXd& z, const LoadValues& loads, Eige
   if (!ok) return false;
   external_forces(loads, f_ext);
   Eigen::Matrix3Xd r = f_int - f_ext;
-  // Rigid-body contact and anchor springs (fe/contact.hpp): their forces join f_int.
-  double interaction_moment = 0.0;
-  if (!problem_.contacts.empty() || !problem_.springs.empty()) {
-    std::vector<NodeInteraction> terms;
-    node_interactions(problem_, x, theta(z), false, carried_, terms);
-    for (const NodeInteraction& t : terms) {
-      r.col(t.node) += t.dx;
-      interaction_moment += t.dtheta;
-    }
-  }
-  // Deformable-body contact: ∂E/∂x = −f m at the slave node, f ξ_i m at the triangle's nodes.
-  for (const SurfaceContactTerm& t : surface_terms(x)) {
-    const Eigen::Vector3d f = t.force * t.outward;
-    r.col(t.node) -= f;
-    for (int i = 0; i < 3; ++i) r.col(t.face[i]) += t.xi[i] * f;
-  }
+  const double interaction_moment = add_contact_forces(x, theta(z), r);
   for (int a = 0; a < mesh.num_nodes(); ++a)
     for (int c = 0; c < 3; ++c) {
       const int q = equation_[3 * a + c];
@@ -694,13 +823,22 @@ bool Assembler::residual(const Eigen::VectorXd& z, const LoadValues& loads, Eige
     const RigidHinge& h = *problem_.hinge;
     for (int a = 0; a < mesh.num_nodes(); ++a)
       if (carried_[a]) reaction += axis_n_.cross(x.col(a) - axis_c_).dot(r.col(a));
+    // The following nodes' residuals load θ as well; they vanish at equilibrium, so the reaction
+    // reported stays that of the carried nodes (within the tolerance it does not sum hundreds of
+    // small nodal residuals times their arms).
+    double following_moment = 0.0;
+    for (int a : following_) {
+      const int i0 = equation_[3 * a];
+      R.segment<3>(i0) = follow_rotation(a, theta(z)).transpose() * r.col(a);
+      following_moment += follow_weight_[a] * axis_n_.cross(x.col(a) - axis_c_).dot(r.col(a));
+    }
     if (h.mass > 0.0) {
       const Eigen::Vector3d xg =
           axis_c_ + rotation(axis_n_, theta(z)) * (h.centre_of_mass - axis_c_);
       reaction -= axis_n_.cross(xg - axis_c_).dot(h.mass * loads.gravity);
     }
     R[theta_equation_] = loads.hinge_mode == HingeMode::moment
-                             ? reaction + stop_moment(theta(z)) - loads.hinge_moment
+                             ? reaction + following_moment + stop_moment(theta(z)) - loads.hinge_moment
                              : 0.0;
   }
   if (details) {
@@ -712,6 +850,26 @@ bool Assembler::residual(const Eigen::VectorXd& z, const LoadValues& loads, Eige
     details->external_force_norm = fmax;
   }
   return true;
+}
+
+double Assembler::add_contact_forces(const Eigen::Matrix3Xd& x, double theta, Eigen::Matrix3Xd& r) const {
+  // Rigid-body contact and anchor springs (fe/contact.hpp): their forces join f_int.
+  double moment = 0.0;
+  if (!problem_.contacts.empty() || !problem_.springs.empty()) {
+    std::vector<NodeInteraction> terms;
+    node_interactions(problem_, x, theta, false, carried_, terms);
+    for (const NodeInteraction& t : terms) {
+      r.col(t.node) += t.dx;
+      moment += t.dtheta;
+    }
+  }
+  // Deformable-body contact: ∂E/∂x = −f m at the slave node, f ξ_i m at the triangle's nodes.
+  for (const SurfaceContactTerm& t : surface_terms(x)) {
+    const Eigen::Vector3d f = t.force * t.outward;
+    r.col(t.node) -= f;
+    for (int i = 0; i < 3; ++i) r.col(t.face[i]) += t.xi[i] * f;
+  }
+  return moment;
 }
 
 std::vector<SurfaceContactTerm> Assembler::surface_terms(const Eigen::Matrix3Xd& x) const {
@@ -771,6 +929,12 @@ bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, Upper
     const Eigen::Matrix3d kP = t.force_rate * mm + t.force / t.depth * (t.projector - mm);
     for (int a = 0; a < 4; ++a)
       for (int b = 0; b < 4; ++b) add_block(nodes[a], nodes[b], c[a] * c[b] * kP, x, K.values.data());
+  }
+  if (!following_.empty()) {
+    external_forces(loads, f_ext);
+    Eigen::Matrix3Xd r = f_int - f_ext;
+    add_contact_forces(x, theta(z), r);
+    to_following_frames(z, x, r, loads.hinge_mode == HingeMode::moment, K);
   }
   if (theta_equation_ >= 0) {
     const int tt = K.find(theta_equation_, theta_equation_);

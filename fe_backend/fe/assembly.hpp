@@ -13,8 +13,13 @@
 // Unknowns: the free displacement components (Dirichlet components are eliminated) and, with a
 // rigid hinge, θ as the last unknown. Carried nodes follow x = c + R(θ)(X − c), so their force
 // enters the θ equation through dx/dθ = n × (x − c) and the tangent through the chain rule,
-// including d²x/dθ² = n × (n × (x − c)).
+// including d²x/dθ² = n × (n × (x − c)). With following frames (RigidHinge::follow_length) a
+// free node a near the carried ones has unknowns v_a in a frame turned by w_a θ,
+// x_a = c + R(w_a θ)(X_a − c + v_a): the residual is R_a = R(w_a θ)ᵀ r_a plus g_a · r_a in the θ
+// equation (g_a = w_a n × (x_a − c)), and the tangent Jᵀ K J plus the second derivatives of x_a
+// against r_a (J = ∂x/∂z).
 #include <Eigen/Dense>
+#include <array>
 #include <string>
 #include <vector>
 
@@ -84,6 +89,10 @@ class Assembler {
   // K(z) = ∂R/∂z into `K` (which must be a copy of pattern()). Returns false when inverted.
   bool tangent(const Eigen::VectorXd& z, const LoadValues& loads, UpperMatrix& K) const;
 
+  // The following weight w of a node (0: not following; RigidHinge::follow_length).
+  double follow_weight(int node) const { return follow_weight_.empty() ? 0.0 : follow_weight_[node]; }
+  int following_nodes() const { return static_cast<int>(following_.size()); }
+
   // Fibre stretch etc. are evaluated by the output code with these per-tet data.
   const Eigen::Vector3d& tet_fibre(int e) const { return fibre_[e]; }
   const MaterialParameters& tet_material(int e) const;
@@ -134,6 +143,26 @@ class Assembler {
 
   // Active surface-contact terms at positions x (surface_contact.hpp).
   std::vector<SurfaceContactTerm> surface_terms(const Eigen::Matrix3Xd& x) const;
+  // r += the forces of the rigid-body interactions and of the surface contacts at x; returns
+  // their moment on θ.
+  double add_contact_forces(const Eigen::Matrix3Xd& x, double theta, Eigen::Matrix3Xd& r) const;
+
+  // Following frames: the weights per node, the following nodes, and for the tangent's change
+  // of variables the pattern positions of every node block that has a following node
+  // (a <= b; -1 where an entry is not stored) and of each equation's entry in the θ column.
+  void follow_weights();      // before the pattern: weights and following nodes
+  void build_follow_blocks(); // after it: follow_blocks_, theta_position_
+  void to_following_frames(const Eigen::VectorXd& z, const Eigen::Matrix3Xd& x, const Eigen::Matrix3Xd& r,
+                           bool moment_mode, UpperMatrix& K) const;
+  Eigen::Matrix3d follow_rotation(int node, double theta) const;
+  std::vector<double> follow_weight_;
+  std::vector<int> following_;
+  struct FollowBlock {
+    int a = -1, b = -1;
+    std::array<int, 9> position{};   // column-major (r + 3 s); the lower half of a == b is -1
+  };
+  std::vector<FollowBlock> follow_blocks_;
+  std::vector<int> theta_position_;   // per equation
 };
 
 // Rodrigues rotation R(θ) about the unit axis n.

@@ -57,6 +57,13 @@ struct RigidHinge {
   // (0: no stops).
   double angle_min = -1e300, angle_max = 1e300;
   double stop_stiffness = 0.0;
+  // > 0 (mm): following frames. A free node at distance d < follow_length from the carried nodes
+  // (along the mesh's edges, reference lengths) is solved for in a frame that turns with the
+  // hinge by w θ, w = 1 − d / follow_length: x = c + R(w θ)(X − c + v), v its unknowns. A change
+  // of variables (the same equilibria): next to the carried nodes a Newton step then moves the
+  // free nodes on the arcs the carried ones follow instead of along their tangents
+  // (docs/fe.md §2). Nodes with a prescribed component do not follow. 0: off.
+  double follow_length = 0.0;
 };
 
 // Frictionless penalty contact of deformable nodes with a rigid capsule (the segment a-b swept by

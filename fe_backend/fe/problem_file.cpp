@@ -303,7 +303,7 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
   }
   if (const toml::node* hn = root.get("hinge")) {
     const toml::table& t = r.table(*hn, "[hinge]");
-    r.check_keys(t, {"set", "axis_point", "axis_direction", "mass", "centre_of_mass"}, "[hinge]");
+    r.check_keys(t, {"set", "axis_point", "axis_direction", "mass", "centre_of_mass", "follow_length"}, "[hinge]");
     RigidHinge h;
     h.node_set = r.string(t, "set", "[hinge]");
     check_node_set(t, h.node_set);
@@ -314,6 +314,8 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     h.mass = r.number_or(t, "mass", 0.0, "[hinge]");
     if (h.mass < 0.0) r.fail(t.get("mass"), "[hinge].mass must be >= 0");
     if (t.get("centre_of_mass")) h.centre_of_mass = r.vector3(t, "centre_of_mass", "[hinge]");
+    h.follow_length = r.number_or(t, "follow_length", 0.0, "[hinge]");
+    if (h.follow_length < 0.0) r.fail(t.get("follow_length"), "[hinge].follow_length must be >= 0 (mm; 0: off)");
     p.hinge = h;
   }
 
