@@ -243,7 +243,7 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
   pattern_.n = num_equations_;
   pattern_.col_ptr.assign(num_equations_ + 1, 0);
   std::vector<int> mark(nn, -1), stencil;
-  std::vector<char> touches_carried(nn, 0);
+  std::vector<char> couples_to_theta(nn, 0);
   std::vector<std::vector<int>> columns(num_equations_);
   for (int b = 0; b < nn; ++b) {
     stencil.clear();
@@ -256,10 +256,10 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
         }
     }
     std::sort(stencil.begin(), stencil.end());
-    bool near_carried = false;
-    // A following node's frame turns with θ: its neighbours' equations couple to θ through it.
-    for (int c : stencil) near_carried = near_carried || carried_[c] || follow_weight(c) > 0.0;
-    if (near_carried) touches_carried[b] = 1;
+    // Equations next to a carried node, or to a following one (whose frame turns with θ), couple
+    // to θ.
+    for (int c : stencil)
+      if (carried_[c] || follow_weight(c) > 0.0) couples_to_theta[b] = 1;
     for (int cb = 0; cb < 3; ++cb) {
       const int j = equation_[3 * b + cb];
       if (j < 0) continue;
@@ -288,12 +288,13 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
           const int slave = search.slaves()[s];
           couple(slave, a);
           couple(a, slave);
-          if (follow_weight(slave) > 0.0 || follow_weight(a) > 0.0) touches_carried[slave] = touches_carried[a] = 1;
+          if (follow_weight(slave) > 0.0 || follow_weight(a) > 0.0)
+            couples_to_theta[slave] = couples_to_theta[a] = 1;
         }
   if (theta_equation_ >= 0) {
     auto& col = columns[theta_equation_];
     for (int b = 0; b < nn; ++b)
-      if (touches_carried[b])
+      if (couples_to_theta[b])
         for (int cb = 0; cb < 3; ++cb)
           if (equation_[3 * b + cb] >= 0) col.push_back(equation_[3 * b + cb]);
     // Contact with carried capsules and springs to carried anchors couple their nodes to θ.
