@@ -76,7 +76,9 @@ TEST(ArmBackendOptions, DefaultsAreTheProtocolDefaults) {
   EXPECT_EQ(o.protocol.fibre_frame, prestretch::fe::FibreStressFrame::unstretched);
   EXPECT_DOUBLE_EQ(o.protocol.contact_stiffness, 400.0);
   EXPECT_TRUE(o.protocol.exact_contact_tangent);
-  EXPECT_FALSE(o.protocol.solver.regularize_pivots);   // opt-in (docs/fe.md §3)
+  EXPECT_TRUE(o.protocol.solver.regularize_pivots);   // the arm's default since 2026-12-21
+  EXPECT_DOUBLE_EQ(o.protocol.follow_length_mm, 60.0);
+  EXPECT_EQ(parse_arm_backend_options("follow_mm=0").protocol.follow_length_mm, 0.0);
   EXPECT_EQ(arm_model_revision("coarse"),
             "arm model revision 2: fibre-frame=unstretched (was mesh), contact_k=400 (was 200)");
   EXPECT_EQ(arm_model_revision("fibre-frame=mesh,medium"), "arm model revision 2: contact_k=400 (was 200)");

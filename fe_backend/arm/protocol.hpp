@@ -70,8 +70,12 @@ struct ProtocolOptions {
   bool exact_contact_tangent = true;
   // Following frames (fe::RigidHinge::follow_length, mm; 0: off; backend key follow_mm): the
   // muscle nodes within this distance of the forearm's attachments turn with the hinge in the
-  // Newton unknowns (docs/fe.md §2).
-  double follow_length_mm = 0.0;
+  // Newton unknowns (docs/fe.md §2), the same equilibria on other Newton paths. Over the 16-point
+  // robustness sample with regularized pivots 16,402 → 11,114 Newton iterations (120 mm: 11,913,
+  // and point 5 on another path), every point converged, r the same to 0.001; 120 mm without them
+  // converged the first 88 of the 150 DOE points at the first attempt with r the same to 5e-4
+  // (docs/arm.md "Following frames").
+  double follow_length_mm = 60.0;
   double muscle_contact_stiffness = 0.0;         // N/mm per node; 0: contact_stiffness
   double muscle_contact_search_mm = 20.0;
   double muscle_contact_max_depth_mm = 1.5;

@@ -441,7 +441,10 @@ void Assembler::to_following_frames(const Eigen::VectorXd& z, const Eigen::Matri
         if (p < 0 && block.a == block.b) p = block.position[s + 3 * q];   // the stored upper half
         B(q, s) = p >= 0 ? K.values[p] : 0.0;
       }
-    const Eigen::Matrix3d T = rot[block.a].transpose() * B * rot[block.b];
+    const bool turn_a = follow_weight_[block.a] > 0.0, turn_b = follow_weight_[block.b] > 0.0;
+    const Eigen::Matrix3d T = turn_a && turn_b ? Eigen::Matrix3d(rot[block.a].transpose() * B * rot[block.b])
+                              : turn_a         ? Eigen::Matrix3d(rot[block.a].transpose() * B)
+                                               : Eigen::Matrix3d(B * rot[block.b]);
     for (int k = 0; k < 9; ++k)
       if (block.position[k] >= 0) K.values[block.position[k]] = T.data()[k];
   }
