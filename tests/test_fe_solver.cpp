@@ -502,7 +502,10 @@ TEST(FeSolver, RigidLeverMomentMatchesHandCalculation) {
 // on a lever). With a moment applied, the whole assembly must be in moment equilibrium about the
 // axis: M + Σ_fixed ((x_a − c) × r_a) · n = 0, r_a the support reactions; and the moment must be
 // carried by the bar's axial force times its lever arm (the small-rotation hand estimate).
-TEST(FeSolver, HingeMomentBalancesSupportReactions) {
+namespace {
+
+// A 40 mm tendon bar fixed at x = 0 whose end x = 40 is carried by a hinge 15 mm above its axis.
+Problem bar_on_a_lever() {
   Problem p;
   p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(40, 4, 4), 8, 2, 2);
   RegionSetup r = solid_region();
@@ -517,6 +520,14 @@ TEST(FeSolver, HingeMomentBalancesSupportReactions) {
   hinge.axis_point = Eigen::Vector3d(40, 2 + 15.0, 2);   // 15 mm lever arm above the bar axis
   hinge.axis_direction = Eigen::Vector3d::UnitZ();
   p.hinge = hinge;
+  return p;
+}
+
+}  // namespace
+
+TEST(FeSolver, HingeMomentBalancesSupportReactions) {
+  Problem p = bar_on_a_lever();
+  const RigidHinge hinge = *p.hinge;
   LoadStep step;
   step.hinge_moment = 30.0;   // N·mm; θ > 0 moves the insertion along +x: stretches the bar
   step.increments = 2;
@@ -546,20 +557,7 @@ TEST(FeSolver, HingeMomentBalancesSupportReactions) {
 // the same equilibrium (a change of variables), here to 1e-8 mm, in moment mode and after a
 // switch to angle mode.
 TEST(FeSolver, FollowingFramesReachTheSameEquilibrium) {
-  Problem p;
-  p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(40, 4, 4), 8, 2, 2);
-  RegionSetup r = solid_region();
-  r.fibre = Eigen::Vector3d::UnitX();
-  r.material = MaterialParameters::tendon();
-  p.regions = {r};
-  DirichletCondition fix;
-  fix.node_set = "xmin";
-  p.dirichlet = {fix};
-  RigidHinge hinge;
-  hinge.node_set = "xmax";
-  hinge.axis_point = Eigen::Vector3d(40, 2 + 15.0, 2);
-  hinge.axis_direction = Eigen::Vector3d::UnitZ();
-  p.hinge = hinge;
+  Problem p = bar_on_a_lever();
   LoadStep turn;
   turn.hinge_moment = 300.0;   // N·mm
   turn.increments = 2;
