@@ -91,7 +91,8 @@ fe::SolverOptions arm_solver_options() {
   // Indefinite tangents factored in one pass with their few non-positive pivots replaced
   // (docs/fe.md §3): with following frames 65 % of the tangents at the paper's optimum are
   // indefinite (120 mm), and this took its CPU time from 51.1 to 34.8 s; over the 16-point
-  // sample (60 mm) 626 s against 710 s on one core (docs/arm.md "Following frames").
+  // sample 60 mm with it took 626 s, 120 mm without it 710 s, side by side on one core each
+  // (docs/arm.md "Following frames").
   o.regularize_pivots = true;
   // One thread per design point: a study runs as many design points at once as there are cores.
   o.assembly_threads = 1;
