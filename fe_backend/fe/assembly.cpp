@@ -69,6 +69,24 @@ void volume_hessian(const Eigen::Vector3d x[4], double scale, Eigen::Matrix<doub
   }
 }
 
+// r += the forces of the rigid-body interactions and anchor springs (fe/contact.hpp) and of the
+// deformable-body contacts (∂E/∂x = −f m at the slave node, f ξ_i m at the triangle's nodes);
+// returns the interactions' moment on θ.
+double add_contact_forces(const std::vector<NodeInteraction>& interactions,
+                          const std::vector<SurfaceContactTerm>& surface, Eigen::Matrix3Xd& r) {
+  double moment = 0.0;
+  for (const NodeInteraction& t : interactions) {
+    r.col(t.node) += t.dx;
+    moment += t.dtheta;
+  }
+  for (const SurfaceContactTerm& t : surface) {
+    const Eigen::Vector3d f = t.force * t.outward;
+    r.col(t.node) -= f;
+    for (int i = 0; i < 3; ++i) r.col(t.face[i]) += t.xi[i] * f;
+  }
+  return moment;
+}
+
 }  // namespace
 
 Eigen::Matrix3d rotation(const Eigen::Vector3d& n, double theta) {
@@ -816,7 +834,10 @@ bool Assembler::residual(const Eigen::VectorXd& z, const LoadValues& loads, Eige
   if (!ok) return false;
   external_forces(loads, f_ext);
   Eigen::Matrix3Xd r = f_int - f_ext;
-  const double interaction_moment = add_contact_forces(x, theta(z), r);
+  std::vector<NodeInteraction> interactions;
+  if (!problem_.contacts.empty() || !problem_.springs.empty())
+    node_interactions(problem_, x, theta(z), false, carried_, interactions);
+  const double interaction_moment = add_contact_forces(interactions, surface_terms(x), r);
   for (int a = 0; a < mesh.num_nodes(); ++a)
     for (int c = 0; c < 3; ++c) {
       const int q = equation_[3 * a + c];
@@ -856,26 +877,6 @@ bool Assembler::residual(const Eigen::VectorXd& z, const LoadValues& loads, Eige
   return true;
 }
 
-double Assembler::add_contact_forces(const Eigen::Matrix3Xd& x, double theta, Eigen::Matrix3Xd& r) const {
-  // Rigid-body contact and anchor springs (fe/contact.hpp): their forces join f_int.
-  double moment = 0.0;
-  if (!problem_.contacts.empty() || !problem_.springs.empty()) {
-    std::vector<NodeInteraction> terms;
-    node_interactions(problem_, x, theta, false, carried_, terms);
-    for (const NodeInteraction& t : terms) {
-      r.col(t.node) += t.dx;
-      moment += t.dtheta;
-    }
-  }
-  // Deformable-body contact: ∂E/∂x = −f m at the slave node, f ξ_i m at the triangle's nodes.
-  for (const SurfaceContactTerm& t : surface_terms(x)) {
-    const Eigen::Vector3d f = t.force * t.outward;
-    r.col(t.node) -= f;
-    for (int i = 0; i < 3; ++i) r.col(t.face[i]) += t.xi[i] * f;
-  }
-  return moment;
-}
-
 std::vector<SurfaceContactTerm> Assembler::surface_terms(const Eigen::Matrix3Xd& x) const {
   std::vector<SurfaceContactTerm> terms;
   for (const SurfaceContactSearch& search : surface_contacts_) search.active_terms(x, terms);
@@ -903,10 +904,10 @@ bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, Upper
   std::fill(K.values.begin(), K.values.end(), 0.0);
   int bad_e, bad_g;
   if (!element_loop(x, loads, f_int, &K, axis_n_, axis_c_, &bad_e, &bad_g)) return false;
+  std::vector<NodeInteraction> interactions;
   if (!problem_.contacts.empty() || !problem_.springs.empty()) {
-    std::vector<NodeInteraction> terms;
-    node_interactions(problem_, x, theta(z), true, carried_, terms);
-    for (const NodeInteraction& t : terms) {
+    node_interactions(problem_, x, theta(z), true, carried_, interactions);
+    for (const NodeInteraction& t : interactions) {
       add_block(t.node, t.node, t.dxdx, x, K.values.data());
       if (theta_equation_ < 0) continue;
       for (int c = 0; c < 3; ++c) {
@@ -920,7 +921,8 @@ bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, Upper
   }
   // Deformable-body contact (surface_contact.hpp): f' G Gᵀ + f ∂G/∂X, or the slave-node
   // approximation c_a c_b [f' m mᵀ + (f/d)(P − m mᵀ)], c = (1, −ξ_1, −ξ_2, −ξ_3).
-  for (const SurfaceContactTerm& t : surface_terms(x)) {
+  const std::vector<SurfaceContactTerm> surface = surface_terms(x);
+  for (const SurfaceContactTerm& t : surface) {
     const std::array<int, 4> nodes{t.node, t.face[0], t.face[1], t.face[2]};
     if (t.exact_tangent) {
       const Eigen::Matrix<double, 12, 12> k = surface_contact_tangent(t, x);
@@ -934,11 +936,16 @@ bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, Upper
     for (int a = 0; a < 4; ++a)
       for (int b = 0; b < 4; ++b) add_block(nodes[a], nodes[b], c[a] * c[b] * kP, x, K.values.data());
   }
-  if (!following_.empty()) {
+  // f_int − f_ext, on which the second derivatives of the carried and following positions act.
+  Eigen::Matrix3Xd r;
+  if (theta_equation_ >= 0) {
     external_forces(loads, f_ext);
-    Eigen::Matrix3Xd r = f_int - f_ext;
-    add_contact_forces(x, theta(z), r);
-    to_following_frames(z, x, r, loads.hinge_mode == HingeMode::moment, K);
+    r = f_int - f_ext;
+  }
+  if (!following_.empty()) {
+    Eigen::Matrix3Xd r_all = r;   // the following nodes' residual includes their contact forces
+    add_contact_forces(interactions, surface, r_all);
+    to_following_frames(z, x, r_all, loads.hinge_mode == HingeMode::moment, K);
   }
   if (theta_equation_ >= 0) {
     const int tt = K.find(theta_equation_, theta_equation_);
@@ -957,8 +964,6 @@ bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, Upper
       K.values[tt] = count ? diag / count : 1.0;
     } else {
       // Second derivative of the carried positions: d²x/dθ² = n × (n × (x − c)).
-      external_forces(loads, f_ext);
-      const Eigen::Matrix3Xd r = f_int - f_ext;
       double extra = 0.0;
       for (int a = 0; a < mesh.num_nodes(); ++a)
         if (carried_[a]) extra += axis_n_.cross(axis_n_.cross(x.col(a) - axis_c_)).dot(r.col(a));

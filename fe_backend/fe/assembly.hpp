@@ -143,9 +143,6 @@ class Assembler {
 
   // Active surface-contact terms at positions x (surface_contact.hpp).
   std::vector<SurfaceContactTerm> surface_terms(const Eigen::Matrix3Xd& x) const;
-  // r += the forces of the rigid-body interactions and of the surface contacts at x; returns
-  // their moment on θ.
-  double add_contact_forces(const Eigen::Matrix3Xd& x, double theta, Eigen::Matrix3Xd& r) const;
 
   // Following frames: the weights per node, the following nodes, and for the tangent's change
   // of variables the pattern positions of every node block that has a following node
