@@ -471,30 +471,37 @@ void Assembler::to_following_frames(const Eigen::VectorXd& z, const Eigen::Matri
 void Assembler::build_scatter_tables() {
   const Mesh& mesh = problem_.mesh;
   const int ne = mesh.num_tets(), ng = static_cast<int>(group_volume_.size());
-  std::size_t group_entries = 0;
+  // About 78 stored entries of a tet's 12 × 12 (its upper triangle) and count (count + 1) / 2
+  // node blocks of a group (a few more where prescribed components interleave).
+  std::size_t group_pairs = 0;
   for (int g = 0; g < ng; ++g) {
     const std::size_t count = group_node_ptr_[g + 1] - group_node_ptr_[g];
-    group_entries += 9 * count * count;
+    group_pairs += count * (count + 1) / 2;
   }
-  if (sizeof(int) * (144 * static_cast<std::size_t>(ne) + group_entries) > kMaxScatterBytes) return;
+  if (sizeof(std::array<int, 2>) * 78 * static_cast<std::size_t>(ne) +
+          sizeof(std::array<int, 11>) * group_pairs > kMaxScatterBytes)
+    return;
   // Position of ∂r_(a,r)/∂x_(b,s) in the values, as add_block stores it; -1: not stored.
   auto position = [&](int a, int r, int b, int s) {
     const int i = equation_[3 * a + r], j = equation_[3 * b + s];
     return i >= 0 && j >= 0 && i <= j ? pattern_.find(i, j) : -1;
   };
-  tet_scatter_.assign(144 * static_cast<std::size_t>(ne), -1);
+  tet_scatter_ptr_.assign(ne + 1, 0);
+  tet_scatter_.clear();
   tet_carried_.assign(ne, 0);
   for (int e = 0; e < ne; ++e) {
     const auto& t = mesh.tets[e];
     for (int a : t) tet_carried_[e] = tet_carried_[e] || carried_[a];
-    if (tet_carried_[e]) continue;
-    int* pos = tet_scatter_.data() + 144 * static_cast<std::size_t>(e);
-    for (int c = 0; c < 12; ++c)
-      for (int r = 0; r < 12; ++r) pos[r + 12 * c] = position(t[r / 3], r % 3, t[c / 3], c % 3);
+    if (!tet_carried_[e])
+      for (int c = 0; c < 12; ++c)
+        for (int r = 0; r < 12; ++r) {
+          const int at = position(t[r / 3], r % 3, t[c / 3], c % 3);
+          if (at >= 0) tet_scatter_.push_back({r + 12 * c, at});
+        }
+    tet_scatter_ptr_[e + 1] = tet_scatter_.size();
   }
   group_scatter_ptr_.assign(ng + 1, 0);
-  group_scatter_.clear();
-  group_scatter_.reserve(group_entries);
+  group_pairs_.clear();
   for (int g = 0; g < ng; ++g) {
     const int* nodes = group_nodes_.data() + group_node_ptr_[g];
     const int count = group_node_ptr_[g + 1] - group_node_ptr_[g];
@@ -502,22 +509,30 @@ void Assembler::build_scatter_tables() {
     for (int i = 0; i < count; ++i) any_carried = any_carried || carried_[nodes[i]];
     if (!any_carried)
       for (int i = 0; i < count; ++i)
-        for (int j = 0; j < count; ++j)
+        for (int j = 0; j < count; ++j) {
+          std::array<int, 11> pair{i, j};
+          bool stored = false;
           for (int s = 0; s < 3; ++s)
-            for (int r = 0; r < 3; ++r) group_scatter_.push_back(position(nodes[i], r, nodes[j], s));
-    group_scatter_ptr_[g + 1] = group_scatter_.size();
+            for (int r = 0; r < 3; ++r) {
+              pair[2 + r + 3 * s] = position(nodes[i], r, nodes[j], s);
+              stored = stored || pair[2 + r + 3 * s] >= 0;
+            }
+          if (stored) group_pairs_.push_back(pair);
+        }
+    group_scatter_ptr_[g + 1] = group_pairs_.size();
   }
 }
 
 void Assembler::set_scatter_tables(bool use) {
   if (use) {
-    if (tet_scatter_.empty()) build_scatter_tables();
+    if (!scatter_tables()) build_scatter_tables();
     return;
   }
-  std::vector<int>().swap(tet_scatter_);
+  std::vector<std::size_t>().swap(tet_scatter_ptr_);
+  std::vector<std::array<int, 2>>().swap(tet_scatter_);
   std::vector<char>().swap(tet_carried_);
   std::vector<std::size_t>().swap(group_scatter_ptr_);
-  std::vector<int>().swap(group_scatter_);
+  std::vector<std::array<int, 11>>().swap(group_pairs_);
 }
 
 const MaterialParameters& Assembler::tet_material(int e) const {
@@ -739,10 +754,9 @@ bool Assembler::element_loop(const Eigen::Matrix3Xd& x, const LoadValues& loads,
       for (int i = 0; i < 4; ++i) xe[i] = x.col(t[i]);
       volume_hessian(xe, pbar, Ke);
       if (tables && !tet_carried_[e]) {
-        const int* pos = tet_scatter_.data() + 144 * static_cast<std::size_t>(e);
         const double* ke = Ke.data();
-        for (int k = 0; k < 144; ++k)
-          if (pos[k] >= 0) values[pos[k]] += ke[k];
+        for (std::size_t q = tet_scatter_ptr_[e]; q < tet_scatter_ptr_[e + 1]; ++q)
+          values[tet_scatter_[q][1]] += ke[tet_scatter_[q][0]];
         continue;
       }
       for (int i = 0; i < 4; ++i)
@@ -766,13 +780,12 @@ bool Assembler::element_loop(const Eigen::Matrix3Xd& x, const LoadValues& loads,
       }
       const double w = dp[g] / group_volume_[g];
       if (tables && group_scatter_ptr_[g + 1] > group_scatter_ptr_[g]) {
-        const int* pos = group_scatter_.data() + group_scatter_ptr_[g];
-        for (int i = 0; i < count; ++i)
-          for (int j = 0; j < count; ++j, pos += 9) {
-            const Eigen::Matrix3d block = w * d[i] * d[j].transpose();
-            for (int k = 0; k < 9; ++k)
-              if (pos[k] >= 0) values[pos[k]] += block.data()[k];
-          }
+        for (std::size_t q = group_scatter_ptr_[g]; q < group_scatter_ptr_[g + 1]; ++q) {
+          const std::array<int, 11>& pair = group_pairs_[q];
+          const Eigen::Matrix3d block = w * d[pair[0]] * d[pair[1]].transpose();
+          for (int k = 0; k < 9; ++k)
+            if (pair[2 + k] >= 0) values[pair[2 + k]] += block.data()[k];
+        }
         continue;
       }
       for (int i = 0; i < count; ++i)

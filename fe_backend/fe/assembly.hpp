@@ -64,7 +64,7 @@ class Assembler {
   // does not search the columns. Off (the tables freed): every entry is searched, as the tables'
   // reference.
   void set_scatter_tables(bool use);
-  bool scatter_tables() const { return !tet_scatter_.empty(); }
+  bool scatter_tables() const { return !tet_scatter_ptr_.empty(); }
 
   int num_equations() const { return num_equations_; }
   int theta_equation() const { return theta_equation_; }   // -1 without a hinge
@@ -131,15 +131,18 @@ class Assembler {
   std::vector<SurfaceContactSearch> surface_contacts_;   // one per Problem::surface_contacts
   UpperMatrix pattern_;
   int threads_ = 1;
-  // Scatter tables (set_scatter_tables): per tet 144 positions of Ke(r, c) in column-major order,
-  // -1 where the entry is not stored (lower triangle, a prescribed dof); per group count² × 9
-  // positions of the (i, j) node blocks. Tets and groups with a node carried by the hinge map
-  // through θ and are searched (tet_carried_, an empty group range).
+  // Scatter tables (set_scatter_tables): per tet the stored entries of Ke, as (k, position) with
+  // k = r + 12 c, Ke(r, c) in column-major order; per group the (i, j) node blocks with a stored
+  // entry, as i, j and 9 positions (-1 where that entry is not stored). Only the upper triangle
+  // is stored, so about half of each is left out, and neither the work nor the order of the
+  // additions into any entry depends on the entries left out. Tets and groups with a node
+  // carried by the hinge map through θ and are searched (tet_carried_, an empty group range).
   void build_scatter_tables();
-  std::vector<int> tet_scatter_;
+  std::vector<std::size_t> tet_scatter_ptr_;
+  std::vector<std::array<int, 2>> tet_scatter_;   // (k, position)
   std::vector<char> tet_carried_;
-  std::vector<std::size_t> group_scatter_ptr_;
-  std::vector<int> group_scatter_;
+  std::vector<std::size_t> group_scatter_ptr_;     // into group_pairs_
+  std::vector<std::array<int, 11>> group_pairs_;   // i, j, then the 9 positions, (r, s) as r + 3 s
 
   // Active surface-contact terms at positions x (surface_contact.hpp).
   std::vector<SurfaceContactTerm> surface_terms(const Eigen::Matrix3Xd& x) const;
