@@ -134,9 +134,9 @@ class Assembler {
   // Scatter tables (set_scatter_tables): per tet the stored entries of Ke, as (k, position) with
   // k = r + 12 c, Ke(r, c) in column-major order; per group the (i, j) node blocks with a stored
   // entry, as i, j and 9 positions (-1 where that entry is not stored). Only the upper triangle
-  // is stored, so about half of each is left out, and neither the work nor the order of the
-  // additions into any entry depends on the entries left out. Tets and groups with a node
-  // carried by the hinge map through θ and are searched (tet_carried_, an empty group range).
+  // is stored, so about half of each is left out; each stored entry gets the same additions in
+  // the same order as through the columns' search. Tets and groups with a node carried by the
+  // hinge map through θ and are searched (tet_carried_, an empty group range).
   void build_scatter_tables();
   std::vector<std::size_t> tet_scatter_ptr_;
   std::vector<std::array<int, 2>> tet_scatter_;   // (k, position)
