@@ -432,6 +432,7 @@ RunSummary run_study(const StudyDefinition& definition, const RunOptions& run_op
   store.set_meta("definition", def.to_json());
 
   RunSummary summary;
+  summary.name = def.name;
   summary.fingerprint = def.fingerprint();
   summary.interrupted = store.reset_running();
   insert_design(store, def, augment);
@@ -464,9 +465,10 @@ RunSummary run_study(const StudyDefinition& definition, const RunOptions& run_op
 
 std::string RunSummary::report() const {
   std::ostringstream s;
-  s << "study " << fingerprint << ": " << done << " done, " << failed << " failed, " << pending << " pending of "
-    << total << " points; " << evaluated << " evaluations this run with " << jobs
-    << (ranks > 1 ? " MPI worker ranks" : " jobs");
+  s << "study " << (name.empty() ? fingerprint : name + " (" + fingerprint + ")") << ": " << done << " done, "
+    << failed << " failed, " << pending << " pending of " << total << " points; " << evaluated
+    << " evaluations this run with " << jobs
+    << (ranks > 1 ? (jobs == 1 ? " MPI worker rank" : " MPI worker ranks") : (jobs == 1 ? " job" : " jobs"));
   if (interrupted) s << " (" << interrupted << " interrupted points redone)";
   char buf[48];
   std::snprintf(buf, sizeof buf, " in %.2f s\n", seconds);
@@ -476,7 +478,7 @@ std::string RunSummary::report() const {
 }
 
 nlohmann::json RunSummary::to_json() const {
-  return {{"fingerprint", fingerprint}, {"total", total}, {"done", done}, {"failed", failed},
+  return {{"name", name}, {"fingerprint", fingerprint}, {"total", total}, {"done", done}, {"failed", failed},
           {"pending", pending}, {"interrupted", interrupted}, {"evaluated", evaluated},
           {"jobs", jobs}, {"ranks", ranks}, {"seconds", seconds}, {"warnings", warnings}};
 }

@@ -44,6 +44,7 @@ struct EvaluationSummary {
 };
 
 struct RunSummary {
+  std::string name;          // the study's name ([study].name)
   std::string fingerprint;
   int total = 0, done = 0, failed = 0, pending = 0;
   int interrupted = 0;  // points reset from running to pending at the start
