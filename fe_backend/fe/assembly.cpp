@@ -949,9 +949,10 @@ bool Assembler::tangent(const Eigen::VectorXd& z, const LoadValues& loads, Upper
     for (int a = 0; a < 4; ++a)
       for (int b = 0; b < 4; ++b) add_block(nodes[a], nodes[b], c[a] * c[b] * kP, x, K.values.data());
   }
-  // f_int − f_ext, on which the second derivatives of the carried and following positions act.
+  // f_int − f_ext, on which the second derivatives of the carried and following positions act
+  // (an angle-mode hinge without following nodes decouples θ and needs none).
   Eigen::Matrix3Xd r;
-  if (theta_equation_ >= 0) {
+  if (!following_.empty() || (theta_equation_ >= 0 && loads.hinge_mode == HingeMode::moment)) {
     external_forces(loads, f_ext);
     r = f_int - f_ext;
   }
