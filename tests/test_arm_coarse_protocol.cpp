@@ -9,8 +9,11 @@
 // slow).
 #include <gtest/gtest.h>
 
+#include <random>
+
 #include "fe_backend/arm/arm_model.hpp"
 #include "fe_backend/arm/protocol.hpp"
+#include "fe_backend/fe/assembly.hpp"
 
 using namespace prestretch::arm;
 
@@ -80,4 +83,46 @@ TEST(ArmCoarseProtocol, SequencingOntoTheSameMeshStartsEachStepInEquilibrium) {
   const auto j = s.to_json();
   EXPECT_NEAR(j.at("sequenced_from").at("r").get<double>(), s.coarse.r, 1e-15);
   EXPECT_NE(s.report().find("mesh sequencing: the coarse mesh"), std::string::npos);
+}
+
+// The assembled tangent of the whole coarse arm (following frames, bands, the hinge, muscle and
+// bone contact, the defaults) against central differences of its residual, at the equilibria of
+// LS-1 (free hinge, moment mode) and LS-2 (angle mode), along random directions of the
+// displacement unknowns and along θ alone. Measured 2026-12-21: relative errors 1e-9–2e-7 at
+// h = 1e-6; at h = 1e-4 a few equations straddle a kink of the contact onset or the law (1e-4–1e-3).
+TEST(ArmCoarseProtocol, AssembledTangentMatchesResidualDifferencesAtTheEquilibria) {
+  const ArmModel model = build_arm(ArmOptions{});
+  ArmSimulation sim(model, {{"an", 0.41137}, {"bi", 0.1574}, {"ba", 0.35413}, {"br", 0.19412}, {"tr", 0.4252}},
+                    ProtocolOptions{});
+  std::mt19937_64 rng(1);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  auto check = [&](const char* label, bool theta_free) {
+    SCOPED_TRACE(label);
+    const prestretch::fe::State& state = sim.state();
+    const prestretch::fe::Assembler as(sim.problem(), &state.displacement);
+    ASSERT_GT(as.following_nodes(), 0);
+    const Eigen::VectorXd z = as.unknowns(state.displacement, state.hinge_angle);
+    prestretch::fe::UpperMatrix K = as.pattern();
+    ASSERT_TRUE(as.tangent(z, state.loads, K));
+    const int n = as.num_equations(), t = as.theta_equation();
+    ASSERT_GE(t, 0);
+    for (bool theta_alone : {false, true}) {
+      if (theta_alone && !theta_free) continue;   // angle mode: θ prescribed, its column decoupled
+      Eigen::VectorXd v = Eigen::VectorXd::Zero(n);
+      if (theta_alone) v[t] = 1e-3;
+      else
+        for (int i = 0; i < n; ++i) v[i] = i == t ? 0.0 : normal(rng);
+      Eigen::VectorXd Kv(n), Rp, Rm;
+      K.multiply(v.data(), Kv.data());
+      const double h = 1e-6;
+      ASSERT_TRUE(as.residual(z + h * v, state.loads, Rp));
+      ASSERT_TRUE(as.residual(z - h * v, state.loads, Rm));
+      const Eigen::VectorXd fd = (Rp - Rm) / (2.0 * h);
+      EXPECT_LT((fd - Kv).cwiseAbs().maxCoeff(), 1e-5 * Kv.cwiseAbs().maxCoeff()) << (theta_alone ? "θ" : "u");
+    }
+  };
+  ASSERT_TRUE(sim.prestretch_step().converged);
+  check("after LS-1", true);
+  ASSERT_TRUE(sim.angle_step("LS-2", model.theta_ini_deg).converged);
+  check("after LS-2", false);
 }
