@@ -126,3 +126,29 @@ TEST(ArmCoarseProtocol, AssembledTangentMatchesResidualDifferencesAtTheEquilibri
   ASSERT_TRUE(sim.angle_step("LS-2", model.theta_ini_deg).converged);
   check("after LS-2", false);
 }
+
+// LS-1 and LS-2 at the paper's optimum with and without the energy line search
+// (fe::SolverOptions::energy_line_search). The slack brachioradialis (0.5 N) sways by a
+// millimetre per Newton step near each equilibrium, back and forth (docs/fe.md §4); scaled to the
+// energy's minimum along the step it does not, and the same equilibria take fewer iterations.
+TEST(ArmCoarseProtocol, EnergyLineSearchReachesTheSameEquilibriaInFewerIterations) {
+  const ArmModel model = build_arm(ArmOptions{});
+  const Prestretch optimum{{"an", 0.41137}, {"bi", 0.1574}, {"ba", 0.35413}, {"br", 0.19412}, {"tr", 0.4252}};
+  ProtocolOptions plain_options;
+  plain_options.solver.energy_line_search = 0.0;
+  ProtocolOptions searched_options;
+  searched_options.solver.energy_line_search = 0.25;
+  ArmSimulation plain(model, optimum, plain_options), searched(model, optimum, searched_options);
+  const StepRecord p1 = plain.prestretch_step(), s1 = searched.prestretch_step();
+  ASSERT_TRUE(p1.converged && s1.converged);
+  const StepRecord p2 = plain.angle_step("LS-2", model.theta_ini_deg);
+  const StepRecord s2 = searched.angle_step("LS-2", model.theta_ini_deg);
+  ASSERT_TRUE(p2.converged && s2.converged);
+  EXPECT_NEAR(s1.theta_deg, p1.theta_deg, 0.01);
+  EXPECT_NEAR(s2.hinge_moment_Nmm, p2.hinge_moment_Nmm, 0.005 * std::abs(p2.hinge_moment_Nmm));
+  EXPECT_LT(s1.newton_iterations + s2.newton_iterations, p1.newton_iterations + p2.newton_iterations);
+  std::printf("LS-1 %d and LS-2 %d Newton iterations with the energy line search, %d and %d without; "
+              "theta_ls1 %.3f / %.3f deg, M_E %.2f / %.2f N mm\n",
+              s1.newton_iterations, s2.newton_iterations, p1.newton_iterations, p2.newton_iterations,
+              s1.theta_deg, p1.theta_deg, s2.hinge_moment_Nmm, p2.hinge_moment_Nmm);
+}

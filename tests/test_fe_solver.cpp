@@ -586,7 +586,7 @@ namespace {
 // One increment of a pre-stretched bar under an end traction, solved to round-off; the residual
 // history of the increment.
 std::vector<double> newton_residuals(const Eigen::Vector3d& size, int nx, int nyz,
-                                     VolumeAveraging averaging) {
+                                     VolumeAveraging averaging, double energy_line_search = 0.0) {
   Problem p;
   p.mesh = box_mesh(Eigen::Vector3d(0, 0, 0), size, nx, nyz, nyz);
   distort_interior(p.mesh, 0.3, 4);
@@ -601,7 +601,9 @@ std::vector<double> newton_residuals(const Eigen::Vector3d& size, int nx, int ny
   SolverOptions options;
   options.residual_tolerance = 1e-13;
   options.absolute_residual_tolerance = 1e-13;
+  options.energy_line_search = energy_line_search;
   const SolveSummary s = solve(p, options);
+  EXPECT_EQ(s.steps[0].energy_searched_steps, 0);
   EXPECT_TRUE(s.converged) << s.report();
   EXPECT_EQ(s.steps[0].increments, 1);
   EXPECT_EQ(s.steps[0].failed_increments, 0);
@@ -1065,4 +1067,33 @@ TEST(FeSolver, FailedSecantStartIsRetriedFromTheLastEquilibrium) {
   std::printf("second increment %d against %d Newton iterations, the step %d against %d\n",
               r.history[1].newton_iterations, n.history[1].newton_iterations, r.newton_iterations,
               n.newton_iterations);
+}
+
+// Where no Newton step overshoots the energy's minimum along its line, the energy line search
+// scales none and the solve is the same to the last bit: the residual KINSOL goes on from is the
+// one the search evaluated at the full step (newton_residuals expects no scaled step).
+TEST(FeSolver, EnergyLineSearchLeavesConvergingStepsAlone) {
+  for (VolumeAveraging averaging : kBothAveragings) {
+    const Eigen::Vector3d size(20, 5, 5);
+    EXPECT_EQ(newton_residuals(size, 6, 2, averaging, 0.25), newton_residuals(size, 6, 2, averaging));
+  }
+}
+
+// The bent, activated bar: its activation steps overshoot a few times along their lines, and the
+// scaled steps lead to the same equilibrium.
+TEST(FeSolver, EnergyLineSearchReachesTheSameEquilibrium) {
+  Problem p = bent_activated_bar();
+  SolverOptions options;
+  options.residual_tolerance = 1e-11;
+  State plain_state, searched_state;
+  const SolveSummary plain = solve(p, options, &plain_state);
+  options.energy_line_search = 0.25;
+  const SolveSummary searched = solve(p, options, &searched_state);
+  ASSERT_TRUE(plain.converged) << plain.report();
+  ASSERT_TRUE(searched.converged) << searched.report();
+  EXPECT_EQ(plain.steps[0].energy_searched_steps, 0);
+  EXPECT_GT(searched.steps[0].energy_searched_steps, 0);
+  const double u_max = plain_state.displacement.cwiseAbs().maxCoeff();
+  EXPECT_GT(u_max, 1.0);   // mm
+  EXPECT_LT((searched_state.displacement - plain_state.displacement).cwiseAbs().maxCoeff(), 1e-8 * u_max);
 }

@@ -57,6 +57,7 @@ divergence_factor = 50.0
 tangent_predictor = false
 retry_from_last_equilibrium = false
 secant_attempt_iterations = 7
+energy_line_search = 0.5
 )";
 
 std::string error_of(const std::string& text) {
@@ -101,6 +102,7 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   EXPECT_EQ(f.options.max_regularized_pivots, 8);
   EXPECT_EQ(f.options.assembly_threads, 2);
   EXPECT_DOUBLE_EQ(f.options.divergence_factor, 50.0);
+  EXPECT_DOUBLE_EQ(f.options.energy_line_search, 0.5);
   EXPECT_FALSE(f.options.tangent_predictor);
   EXPECT_TRUE(SolverOptions{}.tangent_predictor);
   EXPECT_FALSE(f.options.retry_from_last_equilibrium);
@@ -189,6 +191,9 @@ TEST(FeProblemFile, OtherBadInput) {
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "max_regularized_pivots = 8", "max_regularized_pivots = 0"))
                 .find("p.toml:39: [solver].max_regularized_pivots must be >= 1"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "energy_line_search = 0.5", "energy_line_search = -1"))
+                .find("p.toml:45: [solver].energy_line_search must be >= 0"),
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "assembly_threads = 2", "assembly_threads = -1"))
                 .find("[solver].assembly_threads must be >= 0"),

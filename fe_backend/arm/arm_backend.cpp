@@ -98,6 +98,10 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       const double deg = number(key, value);
       if (!(deg >= 0)) throw std::invalid_argument("arm backend: max_turn_deg must be >= 0 (0: off)");
       o.protocol.solver.max_turn_per_increment = deg * M_PI / 180.0;
+    } else if (key == "energy_ls") {
+      o.protocol.solver.energy_line_search = number(key, value);
+      if (!(o.protocol.solver.energy_line_search >= 0))
+        throw std::invalid_argument("arm backend: energy_ls must be >= 0 (0: off)");
     } else if (key == "pt_decay") {
       o.protocol.solver.pseudo_transient_decay = number(key, value);
       if (!(o.protocol.solver.pseudo_transient_decay > 0 && o.protocol.solver.pseudo_transient_decay <= 1))
@@ -115,7 +119,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
     } else {
       throw std::invalid_argument("arm backend: unknown option '" + item +
                                   "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, follow_mm=, pieces=, increments=, contact_k=, muscle_contact_k=, "
-                                  "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, pt_decay=, crawl=, volumes=nodal|patch, "
+                                  "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, energy_ls=, pt_decay=, crawl=, volumes=nodal|patch, "
                                   "fibre-frame=mesh|unstretched, no-contact, no-bands, no-muscle-contact, slave-contact-tangent, regularized-pivots, uniform-shift, ls5-path, no-predictor, quadratic, retry-from-last, exact-sections)");
     }
   }

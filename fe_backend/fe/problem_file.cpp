@@ -370,7 +370,7 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
                      "max_turn_per_increment_deg",
                      "forcing_max", "shifted_after_indefinite", "regularize_pivots",
                      "max_regularized_pivots", "assembly_threads",
-                     "divergence_factor"},
+                     "divergence_factor", "energy_line_search"},
                  "[solver]");
     SolverOptions& o = out.options;
     if (t.get("residual_tolerance")) o.residual_tolerance = r.positive(t, "residual_tolerance", "[solver]");
@@ -421,6 +421,9 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
         r.integer(t, "max_regularized_pivots", o.max_regularized_pivots, "[solver]");
     if (o.max_regularized_pivots < 1)
       r.fail(t.get("max_regularized_pivots"), "[solver].max_regularized_pivots must be >= 1");
+    o.energy_line_search = r.number_or(t, "energy_line_search", o.energy_line_search, "[solver]");
+    if (!(o.energy_line_search >= 0.0))
+      r.fail(t.get("energy_line_search"), "[solver].energy_line_search must be >= 0 (0: off)");
     o.divergence_factor = r.number_or(t, "divergence_factor", o.divergence_factor, "[solver]");
     if (o.divergence_factor < 0.0 || (o.divergence_factor > 0.0 && o.divergence_factor <= 1.0))
       r.fail(t.get("divergence_factor"), "[solver].divergence_factor must be > 1 (0: off)");

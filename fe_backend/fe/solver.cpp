@@ -50,6 +50,14 @@ struct NewtonContext {
   int theta_equation = -1;              // the hinge angle's equation, -1 without a hinge
   double max_hinge_step = 0.0;          // rad, 0: off (SolverOptions::max_hinge_step)
   int limited_hinge_steps = 0;
+  // Energy line search (SolverOptions::energy_line_search): the iterate the step starts from,
+  // and the last residual evaluated by the search, which KINSOL's own evaluation at the same
+  // point then takes instead of assembling it again.
+  double energy_search_tolerance = 0.0;   // 0: off
+  Eigen::VectorXd iterate;
+  Eigen::VectorXd cached_z, cached_R;
+  bool cached_valid = false;
+  int searched_steps = 0;
 };
 
 // True when the last `window` residual norms brought no new minimum below 0.9 × the best before.
@@ -71,6 +79,11 @@ int system_function(N_Vector u, N_Vector f, void* user_data) {
   auto* ctx = static_cast<NewtonContext*>(user_data);
   const long n = N_VGetLength_Serial(u);
   const Eigen::Map<const Eigen::VectorXd> z(N_VGetArrayPointer_Serial(u), n);
+  if (ctx->cached_valid && ctx->cached_z.size() == n &&
+      std::equal(z.data(), z.data() + n, ctx->cached_z.data())) {
+    Eigen::Map<Eigen::VectorXd>(N_VGetArrayPointer_Serial(f), n) = ctx->cached_R;
+    return 0;
+  }
   Eigen::VectorXd R;
   ResidualDetails details;
   const auto t0 = Clock::now();
@@ -115,6 +128,7 @@ int jacobian_function(N_Vector u, N_Vector fu, SUNMatrix, void* user_data, N_Vec
     return -1;
   }
   const Eigen::Map<const Eigen::VectorXd> z(N_VGetArrayPointer_Serial(u), n);
+  if (ctx->energy_search_tolerance > 0.0) ctx->iterate = z;
   const auto t0 = Clock::now();
   const bool ok = ctx->assembler->tangent(z, ctx->loads, ctx->K);
   ctx->assembly_seconds += seconds_since(t0);
@@ -184,6 +198,51 @@ double forcing_term(const NewtonContext& ctx, const double* b, long n) {
   return eta;
 }
 
+// Scales the Newton step p (x, from the iterate ctx.iterate) to the root of the energy's slope
+// g(α) = R(z + α p)·p by secant steps with the Illinois modification, where the full step overshoots
+// (SolverOptions::energy_line_search). b = −R(z).
+void energy_line_search(NewtonContext& ctx, const double* b, double* x) {
+  const long n = ctx.iterate.size();
+  Eigen::Map<Eigen::VectorXd> p(x, n);
+  const double g0 = -Eigen::Map<const Eigen::VectorXd>(b, n).dot(p);   // b = −R(z)
+  ctx.cached_valid = false;
+  if (!(g0 < 0.0)) return;
+  // g(α), keeping R(z + α p) for KINSOL's evaluation of that point.
+  auto slope = [&](double alpha, double* g) {
+    ctx.cached_valid = false;
+    ctx.cached_z = ctx.iterate + alpha * p;
+    const auto t0 = Clock::now();
+    const bool valid = ctx.assembler->residual(ctx.cached_z, ctx.loads, ctx.cached_R) &&
+                       ctx.cached_R.allFinite();
+    ctx.assembly_seconds += seconds_since(t0);
+    if (valid) *g = ctx.cached_R.dot(p);
+    ctx.cached_valid = valid;
+    return valid;
+  };
+  double g1 = 0.0;
+  if (!slope(1.0, &g1)) return;
+  if (!(g1 > ctx.energy_search_tolerance * -g0)) return;
+  double lo = 0.0, g_lo = g0, hi = 1.0, g_hi = g1, alpha = 1.0, g = g1;
+  for (int k = 0; k < 4; ++k) {
+    const double width = hi - lo;
+    alpha = std::clamp((lo * g_hi - hi * g_lo) / (g_hi - g_lo), lo + 0.01 * width, hi - 0.01 * width);
+    if (!slope(alpha, &g)) {   // an element inverted: stay inside the bracket's valid end
+      hi = alpha;
+      continue;
+    }
+    if (std::abs(g) <= 0.5 * -g0) break;
+    if (g > 0.0) {
+      hi = alpha, g_hi = g, g_lo *= 0.5;
+    } else {
+      lo = alpha, g_lo = g, g_hi *= 0.5;
+    }
+  }
+  if (!ctx.cached_valid) return;   // the full step, as without the search
+  // KINSOL adds z + (α p) with α p formed first, the point the last evaluation was at.
+  p *= alpha;
+  ++ctx.searched_steps;
+}
+
 int ls_solve(SUNLinearSolver S, SUNMatrix, N_Vector x, N_Vector b, realtype) {
   auto* ctx = static_cast<NewtonContext*>(S->content);
   CholmodSolver& linear = *ctx->linear;
@@ -200,6 +259,8 @@ int ls_solve(SUNLinearSolver S, SUNMatrix, N_Vector x, N_Vector b, realtype) {
                                            ctx->theta_equation, hinge_bound, &limited,
                                            forcing_term(*ctx, rhs, n));
   if (limited) ++ctx->limited_hinge_steps;
+  if (ok && ctx->energy_search_tolerance > 0.0 && ctx->pseudo_shift == 0.0 && ctx->iterate.size() == n)
+    energy_line_search(*ctx, rhs, N_VGetArrayPointer_Serial(x));
   // A reused factor that no longer fits is replaced inside the solve: count that factorization
   // as one.
   const double refactor_seconds = linear.factorization_seconds() - f0;
@@ -261,6 +322,7 @@ class NewtonSolver {
     ctx_.K = assembler.pattern();
     ctx_.theta_equation = assembler.theta_equation();
     ctx_.max_hinge_step = options.max_hinge_step;
+    ctx_.energy_search_tolerance = options.energy_line_search;
     if (SUNContext_Create(nullptr, &sunctx_) != 0) throw std::runtime_error("SUNContext_Create");
     u_ = N_VNew_Serial(n_, sunctx_);
     uscale_ = N_VNew_Serial(n_, sunctx_);
@@ -329,6 +391,8 @@ class NewtonSolver {
     KINSetNumMaxIters(kmem_, ctx_.iteration_budget);
     ctx_.residual_norms.clear();
     ctx_.error.clear();
+    ctx_.cached_valid = false;   // another load: a residual kept from the last solve is stale
+    ctx_.iterate.resize(0);
     Eigen::VectorXd R;
     {
       const auto t0 = Clock::now();
@@ -498,6 +562,7 @@ nlohmann::json StepSummary::to_json() const {
   j["pseudo_transient_increments"] = pseudo_transient_increments;
   j["damped_steps"] = damped_steps;
   j["limited_hinge_steps"] = limited_hinge_steps;
+  j["energy_searched_steps"] = energy_searched_steps;
   j["wall_seconds"] = wall_seconds;
   j["assembly_seconds"] = assembly_seconds;
   j["factorization_seconds"] = factorization_seconds;
@@ -604,7 +669,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
                  s0 = ctx.solve_seconds;
     const int nf0 = ctx.factorizations, fb0 = ctx.fallbacks, rf0 = ctx.reused_factors;
     const long mr0 = ctx.minres_iterations;
-    const int ds0 = ctx.damped_steps, lh0 = ctx.limited_hinge_steps;
+    const int ds0 = ctx.damped_steps, lh0 = ctx.limited_hinge_steps, es0 = ctx.searched_steps;
 
     // Start values (a mode switch starts from the current θ and moment) and targets.
     LoadValues start = state.loads;
@@ -833,6 +898,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
     out.minres_iterations = ctx.minres_iterations - mr0;
     out.damped_steps = ctx.damped_steps - ds0;
     out.limited_hinge_steps = ctx.limited_hinge_steps - lh0;
+    out.energy_searched_steps = ctx.searched_steps - es0;
     summary.steps.push_back(out);
     if (!out.converged) {
       summary.converged = false;

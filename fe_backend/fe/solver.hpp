@@ -44,6 +44,17 @@ struct SolverOptions {
   // the other strategy before it is cut back.
   bool line_search = false;
   bool retry_other_strategy = true;
+  // Energy line search on the full Newton steps (tolerance η; 0: off): where the energy's slope
+  // along a step, g(α) = R(z + α p)·p, is at its end above η |g(0)|, i.e. the step went far past
+  // the minimum along its line, the step is scaled to the root of g (Crisfield 1991, §9.3;
+  // FEBio's default line search does the same). It is not the residual line search above: the
+  // volumetric error that raises ‖R‖ after a good step leaves g(1) near 0. Its target is a slack
+  // muscle between taut tendons, whose sideways stiffness is a fraction of a N/mm: a residual of
+  // 0.1 N there is a Newton step of 1 mm, and the tendons' stiffening pushes it back by as much
+  // in the next (docs/fe.md §4). The residual at the end of the step is the one Newton goes on
+  // from, so a step that needs no scaling costs nothing more; one that does, one to four more
+  // residual evaluations.
+  double energy_line_search = 0.0;
   // Where the first attempt started from the secant prediction and failed, try the same strategy
   // once more from the last equilibrium before the other one. Where the response stiffens along
   // the step the secant overshoots: at the isometric spindle's second activation increment it
@@ -173,6 +184,7 @@ struct StepSummary {
   int pseudo_transient_increments = 0; // increments solved by pseudo-transient continuation
   int damped_steps = 0;                // stalled MINRES solves replaced by the shifted step
   int limited_hinge_steps = 0;         // Newton steps held to max_hinge_step
+  int energy_searched_steps = 0;       // Newton steps scaled by the energy line search
   double wall_seconds = 0.0;
   double assembly_seconds = 0.0, factorization_seconds = 0.0, solve_seconds = 0.0;
   double max_displacement = 0.0;       // mm, over all nodes at the end of the step
