@@ -79,6 +79,10 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
     } else if (key == "increments") {
       o.protocol.increments = static_cast<int>(number(key, value));
       if (o.protocol.increments < 1) throw std::invalid_argument("arm backend: increments must be >= 1");
+    } else if (key == "gravity_increments") {
+      o.protocol.gravity_increments = static_cast<int>(number(key, value));
+      if (o.protocol.gravity_increments < 1)
+        throw std::invalid_argument("arm backend: gravity_increments must be >= 1");
     } else if (key == "contact_k") {
       o.protocol.contact_stiffness = number(key, value);
       if (!(o.protocol.contact_stiffness > 0)) throw std::invalid_argument("arm backend: contact_k must be > 0");
@@ -118,7 +122,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       o.protocol.solver.crawl_window = static_cast<int>(window);
     } else {
       throw std::invalid_argument("arm backend: unknown option '" + item +
-                                  "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, follow_mm=, pieces=, increments=, contact_k=, muscle_contact_k=, "
+                                  "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, follow_mm=, pieces=, increments=, gravity_increments=, contact_k=, muscle_contact_k=, "
                                   "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, energy_ls=, pt_decay=, crawl=, volumes=nodal|patch, "
                                   "fibre-frame=mesh|unstretched, no-contact, no-bands, no-muscle-contact, slave-contact-tangent, regularized-pivots, uniform-shift, ls5-path, no-predictor, quadratic, retry-from-last, exact-sections)");
     }

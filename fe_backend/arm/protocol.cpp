@@ -753,7 +753,12 @@ StepRecord ArmSimulation::load_step(const std::string& name, double moment, bool
       for (const auto& [region, load] : muscle_loads(*r.muscle, prestretch_.at(r.muscle->key), a))
         step.fibre[region] = load;
     }
-    step.increments = options_.increments;
+    // LS-3 (gravity on, no activation changed) starts in smaller increments: the forearm turns
+    // by about 30° under it, and the first of 4 increments turned it by 10.6° at the paper's
+    // optimum, 7 turn budgets, which Newton could not solve (54 iterations by the
+    // pseudo-transient continuation). The turn budget sizes the increments after the first.
+    step.increments = !changes && gravity ? std::max(options_.increments, options_.gravity_increments)
+                                          : options_.increments;
     const StepRecord part = equilibrium(step, moment);
     const int solves = total.angle_solves;
     accumulate(total, part);

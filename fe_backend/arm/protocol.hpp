@@ -37,6 +37,10 @@ struct StepRecord;
 struct ProtocolOptions {
   fe::SolverOptions solver = arm_solver_options();   // Newton tolerances, cut-back (callbacks unused)
   int increments = 4;                            // initial increments per load step
+  // Initial increments of a free-hinge step that changes no activation with gravity on (LS-3),
+  // where more than `increments` (ArmSimulation::load_step). At the paper's optimum 8 took LS-3
+  // from 139 to 93 Newton iterations at the same equilibrium (docs/arm.md "The energy line search").
+  int gravity_increments = 8;
   // The volumetric energy per node or per patch of tets (fe::VolumeAveraging, docs/fe.md §1).
   // Nodal: the DOE and calibration were computed with it, and over the 16-point robustness sample
   // patches converged at 15 points of 16 with more Newton iterations (docs/arm.md).
