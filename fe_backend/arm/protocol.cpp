@@ -98,9 +98,9 @@ fe::SolverOptions arm_solver_options() {
   // it (fe::SolverOptions::energy_line_search): a slack muscle (the brachioradialis carries
   // 0.1-0.5 N in LS-1 and LS-2 at the paper's optimum) sways by a millimetre per step, back and
   // forth. At the paper's optimum 525 Newton iterations against 669; over the 16-point sample
-  // 10,233 against 11,114, every point at its first attempt and r the same to 0.0002. Searching
-  // only where the full step also raised ‖R‖∞ took 9,742, but point 13 then needed the retry
-  // (docs/arm.md Known problems 1).
+  // 10,233 against 11,114, every point at its first attempt and r the same to 0.0002. η = 1, or
+  // searching only where the full step also raised ‖R‖∞, took fewer, but point 13 then needed
+  // the retry (docs/arm.md "The energy line search").
   o.energy_line_search = 0.25;
   // One thread per design point: a study runs as many design points at once as there are cores.
   o.assembly_threads = 1;
