@@ -39,7 +39,9 @@ struct ProtocolOptions {
   int increments = 4;                            // initial increments per load step
   // Initial increments of a free-hinge step that changes no activation with gravity on (LS-3),
   // where more than `increments` (ArmSimulation::load_step). At the paper's optimum 8 took LS-3
-  // from 139 to 93 Newton iterations at the same equilibrium (docs/arm.md "The energy line search").
+  // from 139 to 93 Newton iterations at the same equilibrium on the coarse mesh, and over the
+  // 16-point sample the protocol 9 % fewer; on the medium mesh LS-3 took 153 against 119
+  // (docs/arm.md "The energy line search", "Medium in revision 2").
   int gravity_increments = 8;
   // The volumetric energy per node or per patch of tets (fe::VolumeAveraging, docs/fe.md §1).
   // Nodal: the DOE and calibration were computed with it, and over the 16-point robustness sample
