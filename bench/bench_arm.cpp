@@ -1,7 +1,8 @@
 // bench_arm [coarse|medium|fine ...] [--prestretch an=..,...] [--pieces N] [--held] [--reuse]
 //           [--max-hinge-step DEG] [--max-turn DEG] [--pt-decay D] [--crawl N] [--volumes nodal|patch] [--ls5-path]
 //           [--no-predictor] [--quadratic] [--no-tables] [--pt-sticky] [--no-line-search-retry] [--search]
-//           [--sequenced] [--exact-sections] [--follow MM] [--energy-ls ETA] [--verbose]
+//           [--sequenced] [--exact-sections] [--follow MM] [--energy-ls ETA]
+//           [--gravity-increments N] [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
 // solves, peak RSS, and the time per Newton iteration split into assembly, factorization and
@@ -16,7 +17,8 @@
 // --crawl N: the pseudo-transient crawl test's window (SolverOptions::crawl_window; 0: off).
 // --follow MM: following frames within MM of the forearm's attachments (ProtocolOptions::
 // follow_length_mm; 0: off). --energy-ls ETA: the energy line search's tolerance
-// (SolverOptions::energy_line_search; 0: off).
+// (SolverOptions::energy_line_search; 0: off). --gravity-increments N: LS-3's initial increments
+// (ProtocolOptions::gravity_increments; 4 as before 2026-12-21's change).
 // --volumes nodal|patch: the volume averaging (ProtocolOptions::volume_averaging). --ls5-path:
 // LS-5 along its path from LS-4, not from LS-3's state (ProtocolOptions::ls5_from_ls3).
 // --no-predictor: no tangent predictor for the first increment of a step that changes no
@@ -66,6 +68,7 @@ int main(int argc, char** argv) {
   bool regularize = arm::ProtocolOptions{}.solver.regularize_pivots;
   int max_regularized = arm::ProtocolOptions{}.solver.max_regularized_pivots;
   double energy_ls = arm::ProtocolOptions{}.solver.energy_line_search;
+  int gravity_increments = arm::ProtocolOptions{}.gravity_increments;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--prestretch" && i + 1 < argc) pre = argv[++i];
@@ -88,6 +91,7 @@ int main(int argc, char** argv) {
     else if (a == "--crawl" && i + 1 < argc) crawl_window = std::atoi(argv[++i]);
     else if (a == "--follow" && i + 1 < argc) follow_mm = std::atof(argv[++i]);
     else if (a == "--energy-ls" && i + 1 < argc) energy_ls = std::atof(argv[++i]);
+    else if (a == "--gravity-increments" && i + 1 < argc) gravity_increments = std::atoi(argv[++i]);
     else if (a == "--regularized-pivots" && i + 1 < argc) {
       max_regularized = std::atoi(argv[++i]);
       regularize = max_regularized > 0;
@@ -125,6 +129,7 @@ int main(int argc, char** argv) {
       po.solver.regularize_pivots = regularize;
       if (regularize) po.solver.max_regularized_pivots = max_regularized;
       po.solver.energy_line_search = energy_ls;
+      po.gravity_increments = gravity_increments;
       po.volume_averaging = averaging;
       po.ls5_from_ls3 = ls5_from_ls3;
       po.solver.tangent_predictor = predictor;

@@ -17,11 +17,16 @@
 
 using namespace prestretch::arm;
 
+namespace {
+// The paper's optimal design (Table 6).
+const Prestretch kPaperOptimum = {{"an", 0.41137}, {"bi", 0.1574}, {"ba", 0.35413}, {"br", 0.19412},
+                                  {"tr", 0.4252}};
+}  // namespace
+
 TEST(ArmCoarseProtocol, PaperOptimumGivesAPlausibleRangeOfMotion) {
   const ArmModel model = build_arm(ArmOptions{});
   ASSERT_LE(model.mesh.num_tets(), 8000);   // the coarse level
-  const Prestretch optimum = {{"an", 0.41137}, {"bi", 0.1574}, {"ba", 0.35413}, {"br", 0.19412},
-                              {"tr", 0.4252}};
+  const Prestretch& optimum = kPaperOptimum;
   ProtocolOptions options;
   options.ls5_from_ls3 = false;
   const ProtocolSummary s = run_protocol(model, optimum, options);
@@ -63,8 +68,7 @@ TEST(ArmCoarseProtocol, PaperOptimumGivesAPlausibleRangeOfMotion) {
 // angles are those of the path-following run reported with it.
 TEST(ArmCoarseProtocol, SequencingOntoTheSameMeshStartsEachStepInEquilibrium) {
   const ArmModel model = build_arm(ArmOptions{});
-  const Prestretch optimum = {{"an", 0.41137}, {"bi", 0.1574}, {"ba", 0.35413}, {"br", 0.19412},
-                              {"tr", 0.4252}};
+  const Prestretch& optimum = kPaperOptimum;
   const ProtocolSummary s = run_protocol_sequenced(model, model, optimum);
   ASSERT_TRUE(s.coarse.used);
   ASSERT_TRUE(s.coarse.converged) << s.coarse.message;
@@ -92,8 +96,7 @@ TEST(ArmCoarseProtocol, SequencingOntoTheSameMeshStartsEachStepInEquilibrium) {
 // h = 1e-6; at h = 1e-4 a few equations straddle a kink of the contact onset or the law (1e-4–1e-3).
 TEST(ArmCoarseProtocol, AssembledTangentMatchesResidualDifferencesAtTheEquilibria) {
   const ArmModel model = build_arm(ArmOptions{});
-  ArmSimulation sim(model, {{"an", 0.41137}, {"bi", 0.1574}, {"ba", 0.35413}, {"br", 0.19412}, {"tr", 0.4252}},
-                    ProtocolOptions{});
+  ArmSimulation sim(model, kPaperOptimum, ProtocolOptions{});
   std::mt19937_64 rng(1);
   std::normal_distribution<double> normal(0.0, 1.0);
   auto check = [&](const char* label, bool theta_free) {
@@ -133,12 +136,11 @@ TEST(ArmCoarseProtocol, AssembledTangentMatchesResidualDifferencesAtTheEquilibri
 // energy's minimum along the step it does not, and the same equilibria take fewer iterations.
 TEST(ArmCoarseProtocol, EnergyLineSearchReachesTheSameEquilibriaInFewerIterations) {
   const ArmModel model = build_arm(ArmOptions{});
-  const Prestretch optimum{{"an", 0.41137}, {"bi", 0.1574}, {"ba", 0.35413}, {"br", 0.19412}, {"tr", 0.4252}};
   ProtocolOptions plain_options;
   plain_options.solver.energy_line_search = 0.0;
   ProtocolOptions searched_options;
   searched_options.solver.energy_line_search = 0.25;
-  ArmSimulation plain(model, optimum, plain_options), searched(model, optimum, searched_options);
+  ArmSimulation plain(model, kPaperOptimum, plain_options), searched(model, kPaperOptimum, searched_options);
   const StepRecord p1 = plain.prestretch_step(), s1 = searched.prestretch_step();
   ASSERT_TRUE(p1.converged && s1.converged);
   const StepRecord p2 = plain.angle_step("LS-2", model.theta_ini_deg);

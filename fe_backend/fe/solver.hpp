@@ -44,7 +44,8 @@ struct SolverOptions {
   // the other strategy before it is cut back.
   bool line_search = false;
   bool retry_other_strategy = true;
-  // Energy line search on the full Newton steps (tolerance η; 0: off): where the energy's slope
+  // Energy line search on the Newton steps, not the pseudo-transient ones (tolerance η; 0: off;
+  // before KINSOL's own backtracking where that is on): where the energy's slope
   // along a step, g(α) = R(z + α p)·p, is at its end above η |g(0)|, i.e. the step went far past
   // the minimum along its line, the step is scaled to the root of g (Crisfield 1991, §9.3;
   // FEBio's default line search does the same). It is not the residual line search above: the
