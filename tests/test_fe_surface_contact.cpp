@@ -239,3 +239,34 @@ TEST(FeSurfaceContact, TangentWithTheTrianglesTurningMatchesFiniteDifferences) {
   EXPECT_GT(slave_only, 1e-3);
   std::printf("relative tangent error: exact %.2e, slave-node approximation %.2e\n", exact, slave_only);
 }
+
+// The penetration report searches its candidates within max_depth instead of the search radius.
+// Against the wide search on the block and punch with every node moved at random and six of the
+// block's top nodes pushed 0.02-0.27 mm into the punch: the same deepest node and depth and the
+// same count of nodes in contact, for max_depth both above and below some of the depths.
+TEST(FeSurfaceContact, PenetrationReportMatchesTheWideSearch) {
+  for (double max_depth : {0.5, 0.2}) {
+    Problem p = compression(true, 50.0);
+    p.dirichlet.clear();
+    p.surface_contacts[0].search_radius = 3.0;   // mm: every punch face is a wide candidate
+    p.surface_contacts[0].max_depth = max_depth;
+    std::mt19937_64 rng(11);
+    std::uniform_real_distribution<double> u(-0.05, 0.05);
+    Eigen::Matrix3Xd x = p.mesh.nodes;
+    for (int a = 0; a < p.mesh.num_nodes(); ++a) x.col(a) += Eigen::Vector3d(u(rng), u(rng), u(rng));
+    int pushed = 0;
+    for (int a : p.mesh.node_set("lower.zmax"))
+      if (pushed < 6) x(2, a) += 0.07 + 0.05 * pushed++;
+    std::vector<SurfaceContactTerm> wide;
+    const std::vector<char> none(p.mesh.num_nodes(), 0);
+    SurfaceContactSearch(p.mesh, p.surface_contacts[0], x, none).active_terms(x, wide);
+    ASSERT_GE(wide.size(), 3u) << "max_depth " << max_depth;
+    double deepest = 0.0;
+    for (const SurfaceContactTerm& t : wide) deepest = std::max(deepest, t.depth);
+    const SurfacePenetration report = max_surface_penetration(p, surface_contact_masters(p), x);
+    EXPECT_EQ(report.nodes_in_contact, static_cast<int>(wide.size())) << "max_depth " << max_depth;
+    EXPECT_EQ(report.depth, deepest) << "max_depth " << max_depth;
+    EXPECT_EQ(report.contact, "block-on-punch");
+    EXPECT_GT(deepest, 0.1);
+  }
+}

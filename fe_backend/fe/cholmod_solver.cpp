@@ -214,7 +214,9 @@ struct CholmodSolver::Impl {
   std::vector<int> to_permuted;         // K.values[q] is permuted->x[to_permuted[q]]
   std::vector<int> perm;
   int ordering = CHOLMOD_NATURAL;       // the ordering CHOLMOD chose for K
-  std::vector<double> permuted_b, permuted_x;
+  // The supernodal solves' right-hand side, solution and CHOLMOD's workspaces, kept from one
+  // solve to the next (cholmod_solve2): MINRES makes up to 30 solves per Newton iteration.
+  cholmod_dense *solve_b = nullptr, *solve_x = nullptr, *solve_y = nullptr, *solve_e = nullptr;
   cholmod_factor* LDL = nullptr;     // simplicial LDLᵀ fallback
   cholmod_sparse* A = nullptr;       // points to header once a pattern is set
   cholmod_sparse header{};
@@ -246,6 +248,7 @@ struct CholmodSolver::Impl {
     ldl_common.print = 0;
   }
   ~Impl() {
+    free_solve_workspace();
     if (L) cholmod_free_factor(&L, &common);
     if (permuted) cholmod_free_sparse(&permuted, &common);
     if (LDL) cholmod_free_factor(&LDL, &ldl_common);
@@ -260,6 +263,7 @@ struct CholmodSolver::Impl {
       return;
     }
     // New pattern: drop the analyses.
+    free_solve_workspace();
     if (L) cholmod_free_factor(&L, &common);
     if (permuted) cholmod_free_sparse(&permuted, &common);
     if (LDL) cholmod_free_factor(&LDL, &ldl_common);
@@ -332,8 +336,6 @@ struct CholmodSolver::Impl {
     common.nmethods = methods;
     common.method[0].ordering = method0;
     common.postorder = postorder;
-    permuted_b.resize(n);
-    permuted_x.resize(n);
     return L != nullptr;
   }
 
@@ -355,10 +357,21 @@ struct CholmodSolver::Impl {
 
   // x = K⁻¹ b with the supernodal factor of P K Pᵀ (or of the shifted matrix).
   bool llt_solve(const double* b, double* x) {
-    for (int i = 0; i < n; ++i) permuted_b[i] = b[perm[i]];
-    if (!factor_solve(L, &common, permuted_b.data(), permuted_x.data())) return false;
-    for (int i = 0; i < n; ++i) x[perm[i]] = permuted_x[i];
+    if (!solve_b && !(solve_b = cholmod_allocate_dense(n, 1, n, CHOLMOD_REAL, &common))) return false;
+    double* pb = static_cast<double*>(solve_b->x);
+    for (int i = 0; i < n; ++i) pb[i] = b[perm[i]];
+    {
+      const SerialOpenMP serial;
+      if (!cholmod_solve2(CHOLMOD_A, L, solve_b, nullptr, &solve_x, nullptr, &solve_y, &solve_e, &common))
+        return false;
+    }
+    const double* px = static_cast<const double*>(solve_x->x);
+    for (int i = 0; i < n; ++i) x[perm[i]] = px[i];
     return true;
+  }
+  void free_solve_workspace() {
+    for (cholmod_dense** d : {&solve_b, &solve_x, &solve_y, &solve_e})
+      if (*d) cholmod_free_dense(d, &common);
   }
 
   bool factor_ldlt(double* x) {

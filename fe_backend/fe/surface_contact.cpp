@@ -266,8 +266,14 @@ SurfacePenetration max_surface_penetration(const Problem& problem,
   std::vector<SurfaceContactTerm> terms;
   for (std::size_t k = 0; k < problem.surface_contacts.size(); ++k) {
     const SurfaceContact& c = problem.surface_contacts[k];
+    // Candidates within max_depth rather than the search radius: a node counts only where its
+    // closest face lies within max_depth, and every face at that distance is then a candidate,
+    // so the terms are the same as with the wider search (the arm's 20 mm search made this
+    // report, called after every increment, 4 % of a design point's time).
+    SurfaceContact near = c;
+    near.search_radius = std::min(c.search_radius, c.max_depth);
     terms.clear();
-    SurfaceContactSearch(problem.mesh, c, masters.masters.at(k), x, masters.carried).active_terms(x, terms);
+    SurfaceContactSearch(problem.mesh, near, masters.masters.at(k), x, masters.carried).active_terms(x, terms);
     worst.nodes_in_contact += static_cast<int>(terms.size());
     for (const SurfaceContactTerm& t : terms)
       if (t.depth > worst.depth) {
