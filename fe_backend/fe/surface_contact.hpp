@@ -97,8 +97,9 @@ struct SurfaceContactMasters {
 };
 SurfaceContactMasters surface_contact_masters(const Problem& problem);
 
-// Deepest surface-contact penetration at positions x (candidates searched at x), the contact's
-// name and the nodes in contact.
+// Deepest surface-contact penetration at positions x (candidates searched at x, within each
+// contact's max_depth: the same terms as its wider search_radius gives), the contact's name and
+// the nodes in contact.
 struct SurfacePenetration {
   double depth = 0.0;   // mm
   std::string contact;
