@@ -241,9 +241,9 @@ TEST(FeSurfaceContact, TangentWithTheTrianglesTurningMatchesFiniteDifferences) {
 }
 
 // The penetration report searches its candidates within max_depth instead of the search radius.
-// Against the wide search on the block and punch with every node moved at random and six of the
-// block's top nodes pushed 0.02-0.27 mm into the punch: the same deepest node and depth and the
-// same count of nodes in contact, for max_depth both above and below some of the depths.
+// Against the wide search on the block and punch with every node moved at random by up to 0.05 mm
+// and six of the block's top nodes pushed 0.07-0.32 mm up into the punch: the same largest depth
+// and the same count of nodes in contact, with max_depth above all of the depths and below some.
 TEST(FeSurfaceContact, PenetrationReportMatchesTheWideSearch) {
   for (double max_depth : {0.5, 0.2}) {
     Problem p = compression(true, 50.0);
