@@ -2,7 +2,7 @@
 //           [--max-hinge-step DEG] [--max-turn DEG] [--pt-decay D] [--crawl N] [--volumes nodal|patch] [--ls5-path]
 //           [--no-predictor] [--quadratic] [--no-tables] [--pt-sticky] [--no-line-search-retry] [--search]
 //           [--sequenced] [--exact-sections] [--follow MM] [--energy-ls ETA]
-//           [--gravity-increments N] [--verbose]
+//           [--gravity-increments N] [--follow-past-elbow MM] [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
 // solves, peak RSS, and the time per Newton iteration split into assembly, factorization and
@@ -18,7 +18,8 @@
 // --follow MM: following frames within MM of the forearm's attachments (ProtocolOptions::
 // follow_length_mm; 0: off). --energy-ls ETA: the energy line search's tolerance
 // (SolverOptions::energy_line_search; 0: off). --gravity-increments N: LS-3's initial increments
-// (ProtocolOptions::gravity_increments; 4 as before 2026-12-21's change).
+// (ProtocolOptions::gravity_increments; 4 as before 2026-12-21's change). --follow-past-elbow MM:
+// ProtocolOptions::follow_past_elbow_mm (0: off, as before the evening of 2026-12-21).
 // --volumes nodal|patch: the volume averaging (ProtocolOptions::volume_averaging). --ls5-path:
 // LS-5 along its path from LS-4, not from LS-3's state (ProtocolOptions::ls5_from_ls3).
 // --no-predictor: no tangent predictor for the first increment of a step that changes no
@@ -65,6 +66,7 @@ int main(int argc, char** argv) {
   double pt_decay = arm::ProtocolOptions{}.solver.pseudo_transient_decay;
   int crawl_window = arm::ProtocolOptions{}.solver.crawl_window;
   double follow_mm = arm::ProtocolOptions{}.follow_length_mm;
+  double follow_past_elbow_mm = arm::ProtocolOptions{}.follow_past_elbow_mm;
   bool regularize = arm::ProtocolOptions{}.solver.regularize_pivots;
   int max_regularized = arm::ProtocolOptions{}.solver.max_regularized_pivots;
   double energy_ls = arm::ProtocolOptions{}.solver.energy_line_search;
@@ -92,6 +94,7 @@ int main(int argc, char** argv) {
     else if (a == "--follow" && i + 1 < argc) follow_mm = std::atof(argv[++i]);
     else if (a == "--energy-ls" && i + 1 < argc) energy_ls = std::atof(argv[++i]);
     else if (a == "--gravity-increments" && i + 1 < argc) gravity_increments = std::atoi(argv[++i]);
+    else if (a == "--follow-past-elbow" && i + 1 < argc) follow_past_elbow_mm = std::atof(argv[++i]);
     else if (a == "--regularized-pivots" && i + 1 < argc) {
       max_regularized = std::atoi(argv[++i]);
       regularize = max_regularized > 0;
@@ -126,6 +129,7 @@ int main(int argc, char** argv) {
       po.solver.pseudo_transient_decay = pt_decay;
       po.solver.crawl_window = crawl_window;
       po.follow_length_mm = follow_mm;
+      po.follow_past_elbow_mm = follow_past_elbow_mm;
       po.solver.regularize_pivots = regularize;
       if (regularize) po.solver.max_regularized_pivots = max_regularized;
       po.solver.energy_line_search = energy_ls;

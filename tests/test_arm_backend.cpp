@@ -27,7 +27,8 @@ TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
       parse_arm_backend_options(
           "medium,rtol=1e-7,atol=0.05,pieces=4,increments=6,contact_k=250,no-bands,no-muscle-contact,"
           "max_hinge_step_deg=3,max_turn_deg=0,contact_smoothing=0.1,pt_decay=0.7,crawl=7,volumes=patch,ls5-path,no-predictor,"
-          "muscle_contact_k=150,slave-contact-tangent,regularized-pivots,follow_mm=45,energy_ls=0.5,gravity_increments=12");
+          "muscle_contact_k=150,slave-contact-tangent,regularized-pivots,follow_mm=45,energy_ls=0.5,gravity_increments=12,"
+          "follow_past_elbow_mm=30");
   EXPECT_EQ(o.level, MeshLevel::medium);
   EXPECT_DOUBLE_EQ(o.protocol.solver.residual_tolerance, 1e-7);
   EXPECT_DOUBLE_EQ(o.protocol.solver.absolute_residual_tolerance, 0.05);
@@ -52,6 +53,7 @@ TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
   EXPECT_TRUE(o.protocol.solver.regularize_pivots);
   EXPECT_FALSE(parse_arm_backend_options("coarse,regularized-pivots,uniform-shift").protocol.solver.regularize_pivots);
   EXPECT_DOUBLE_EQ(o.protocol.follow_length_mm, 45.0);
+  EXPECT_DOUBLE_EQ(o.protocol.follow_past_elbow_mm, 30.0);
   EXPECT_DOUBLE_EQ(o.protocol.solver.energy_line_search, 0.5);
   EXPECT_EQ(o.protocol.gravity_increments, 12);
   EXPECT_FALSE(o.protocol.bands);
@@ -81,6 +83,8 @@ TEST(ArmBackendOptions, DefaultsAreTheProtocolDefaults) {
   EXPECT_TRUE(o.protocol.solver.regularize_pivots);   // the arm's default since 2026-12-21
   EXPECT_DOUBLE_EQ(o.protocol.follow_length_mm, 60.0);
   EXPECT_EQ(parse_arm_backend_options("follow_mm=0").protocol.follow_length_mm, 0.0);
+  EXPECT_DOUBLE_EQ(o.protocol.follow_past_elbow_mm, 60.0);   // since the evening of 2026-12-21
+  EXPECT_EQ(parse_arm_backend_options("follow_past_elbow_mm=0").protocol.follow_past_elbow_mm, 0.0);
   EXPECT_DOUBLE_EQ(o.protocol.solver.energy_line_search, 0.25);   // since 2026-12-21, docs/fe.md §4
   EXPECT_EQ(parse_arm_backend_options("energy_ls=0").protocol.solver.energy_line_search, 0.0);
   EXPECT_EQ(o.protocol.gravity_increments, 8);   // LS-3's first increments, since 2026-12-21
@@ -99,6 +103,7 @@ TEST(ArmBackendOptions, BadItemsAreNamed) {
   EXPECT_NE(error_of("max_turn_deg=-1").find("max_turn_deg must be >= 0"), std::string::npos);
   EXPECT_NE(error_of("pt_decay=1.5").find("pt_decay must be in (0, 1]"), std::string::npos);
   EXPECT_NE(error_of("follow_mm=-5").find("follow_mm must be >= 0"), std::string::npos);
+  EXPECT_NE(error_of("follow_past_elbow_mm=-1").find("follow_past_elbow_mm must be >= 0"), std::string::npos);
   EXPECT_NE(error_of("energy_ls=-0.1").find("energy_ls must be >= 0"), std::string::npos);
   EXPECT_NE(error_of("gravity_increments=0").find("gravity_increments must be >= 1"), std::string::npos);
   EXPECT_NE(error_of("crawl=2.5").find("crawl must be a whole number >= 0"), std::string::npos);

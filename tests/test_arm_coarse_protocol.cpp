@@ -134,12 +134,17 @@ TEST(ArmCoarseProtocol, AssembledTangentMatchesResidualDifferencesAtTheEquilibri
 // (fe::SolverOptions::energy_line_search). The slack brachioradialis (0.5 N) sways by a
 // millimetre per Newton step near each equilibrium, back and forth (docs/fe.md §4); scaled to the
 // energy's minimum along the step it does not, and the same equilibria take fewer iterations.
+// Both without the following frames past the elbow, which let that belly turn with the forearm
+// in the unknowns and so take away most of the sway here (with them LS-1 and LS-2 take 50 Newton
+// iterations without the search and 51 with it, docs/arm.md "Following frames past the elbow").
 TEST(ArmCoarseProtocol, EnergyLineSearchReachesTheSameEquilibriaInFewerIterations) {
   const ArmModel model = build_arm(ArmOptions{});
   ProtocolOptions plain_options;
   plain_options.solver.energy_line_search = 0.0;
+  plain_options.follow_past_elbow_mm = 0.0;
   ProtocolOptions searched_options;
   searched_options.solver.energy_line_search = 0.25;
+  searched_options.follow_past_elbow_mm = 0.0;
   ArmSimulation plain(model, kPaperOptimum, plain_options), searched(model, kPaperOptimum, searched_options);
   const StepRecord p1 = plain.prestretch_step(), s1 = searched.prestretch_step();
   ASSERT_TRUE(p1.converged && s1.converged);

@@ -7,6 +7,7 @@
 // impossible load.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <thread>
@@ -237,6 +238,68 @@ TEST(FeAssembly, FollowingFramesTangentMatchesFiniteDifferences) {
       const Eigen::VectorXd z_back = as.unknowns(u, as.theta(z));
       EXPECT_LT((z_back - z).cwiseAbs().maxCoeff(), 1e-12);
     }
+}
+
+// Following weights given per node (RigidHinge::follow_weights), alone and with follow_length:
+// each free node follows with the larger of the two weights, fixed and carried nodes with none;
+// the tangent of that change of variables against finite differences of its residual in moment
+// mode, and positions ∘ unknowns the identity. Bad weights are refused before any assembly.
+TEST(FeAssembly, GivenFollowWeightsTakeTheLargerWeightAndAnExactTangent) {
+  for (double length : {0.0, 12.0}) {
+    SCOPED_TRACE("follow_length " + std::to_string(length));
+    Problem p = hinged_bar_problem();
+    p.hinge->follow_length = length;
+    p.hinge->follow_weights.assign(p.mesh.num_nodes(), 0.0);
+    for (int a = 0; a < p.mesh.num_nodes(); ++a)
+      p.hinge->follow_weights[a] = std::clamp((p.mesh.nodes(0, a) - 4.0) / 12.0, 0.0, 1.0);
+    const Assembler as(p);
+    Problem edge_only = p;
+    edge_only.hinge->follow_weights.clear();
+    const Assembler by_length(edge_only);
+    ASSERT_GT(as.following_nodes(), by_length.following_nodes());
+    for (int a = 0; a < p.mesh.num_nodes(); ++a) {
+      const double X = p.mesh.nodes(0, a), w = as.follow_weight(a);
+      if (X > 19.999 || X < 1e-9) {
+        EXPECT_EQ(w, 0.0) << "carried or fixed node " << a;
+        continue;
+      }
+      EXPECT_DOUBLE_EQ(w, std::max(p.hinge->follow_weights[a], by_length.follow_weight(a))) << "node " << a;
+    }
+    std::mt19937_64 rng(17);
+    const LoadValues loads = active_loads(p, HingeMode::moment);
+    const Eigen::VectorXd z = random_state(as, 0.15, 0.35, rng);
+    UpperMatrix K = as.pattern();
+    ASSERT_TRUE(as.tangent(z, loads, K));
+    const Eigen::MatrixXd Ka = K.dense(), Kfd = fd_tangent(as, z, loads, 1e-6);
+    EXPECT_LT((Ka - Kfd).cwiseAbs().maxCoeff(), 1e-6 * Kfd.cwiseAbs().maxCoeff());
+    Eigen::Matrix3Xd x;
+    as.positions(z, loads, x);
+    EXPECT_LT((as.unknowns(x - p.mesh.nodes, as.theta(z)) - z).cwiseAbs().maxCoeff(), 1e-12);
+  }
+  Problem p = hinged_bar_problem();
+  p.hinge->follow_weights.assign(3, 0.5);
+  EXPECT_THROW(
+      {
+        try {
+          const Assembler as(p);
+        } catch (const std::invalid_argument& e) {
+          EXPECT_NE(std::string(e.what()).find("follow_weights has 3 entries"), std::string::npos) << e.what();
+          throw;
+        }
+      },
+      std::invalid_argument);
+  p.hinge->follow_weights.assign(p.mesh.num_nodes(), 0.5);
+  p.hinge->follow_weights[7] = 1.5;
+  EXPECT_THROW(
+      {
+        try {
+          const Assembler as(p);
+        } catch (const std::invalid_argument& e) {
+          EXPECT_NE(std::string(e.what()).find("follow_weights of node 7"), std::string::npos) << e.what();
+          throw;
+        }
+      },
+      std::invalid_argument);
 }
 
 TEST(FeAssembly, ThreadedAssemblyMatchesOneThread) {
@@ -579,6 +642,22 @@ TEST(FeSolver, FollowingFramesReachTheSameEquilibrium) {
   EXPECT_NEAR(b.steps[0].hinge_angle, a.steps[0].hinge_angle, 1e-10);
   EXPECT_NEAR(b.steps[1].hinge_moment, a.steps[1].hinge_moment, 1e-8 * std::abs(a.steps[1].hinge_moment));
   EXPECT_LT((following.displacement - plain.displacement).cwiseAbs().maxCoeff(), 1e-8);
+  // With weights given per node as well (RigidHinge::follow_weights), every free node of the bar
+  // following by a weight rising along it: the same equilibrium again.
+  p.hinge->follow_weights.assign(p.mesh.num_nodes(), 0.0);
+  const double x0 = p.mesh.nodes.row(0).minCoeff(), x1 = p.mesh.nodes.row(0).maxCoeff();
+  for (int a = 0; a < p.mesh.num_nodes(); ++a) p.hinge->follow_weights[a] = (p.mesh.nodes(0, a) - x0) / (x1 - x0);
+  State weighted;
+  ASSERT_GT(Assembler(p).following_nodes(), Assembler([&] {
+              Problem q = p;
+              q.hinge->follow_weights.clear();
+              return q;
+            }()).following_nodes());
+  const SolveSummary c = solve(p, options, &weighted);
+  ASSERT_TRUE(c.converged) << c.report();
+  EXPECT_NEAR(c.steps[0].hinge_angle, a.steps[0].hinge_angle, 1e-10);
+  EXPECT_NEAR(c.steps[1].hinge_moment, a.steps[1].hinge_moment, 1e-8 * std::abs(a.steps[1].hinge_moment));
+  EXPECT_LT((weighted.displacement - plain.displacement).cwiseAbs().maxCoeff(), 1e-8);
 }
 
 namespace {

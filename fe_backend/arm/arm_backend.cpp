@@ -73,6 +73,10 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       o.protocol.follow_length_mm = number(key, value);
       if (!(o.protocol.follow_length_mm >= 0))
         throw std::invalid_argument("arm backend: follow_mm must be >= 0 (mm; 0: off)");
+    } else if (key == "follow_past_elbow_mm") {
+      o.protocol.follow_past_elbow_mm = number(key, value);
+      if (!(o.protocol.follow_past_elbow_mm >= 0))
+        throw std::invalid_argument("arm backend: follow_past_elbow_mm must be >= 0 (mm; 0: off)");
     } else if (key == "pieces") {
       o.protocol.activation_pieces = static_cast<int>(number(key, value));
       if (o.protocol.activation_pieces < 1) throw std::invalid_argument("arm backend: pieces must be >= 1");
@@ -122,7 +126,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       o.protocol.solver.crawl_window = static_cast<int>(window);
     } else {
       throw std::invalid_argument("arm backend: unknown option '" + item +
-                                  "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, follow_mm=, pieces=, increments=, gravity_increments=, contact_k=, muscle_contact_k=, "
+                                  "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, follow_mm=, follow_past_elbow_mm=, pieces=, increments=, gravity_increments=, contact_k=, muscle_contact_k=, "
                                   "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, energy_ls=, pt_decay=, crawl=, volumes=nodal|patch, "
                                   "fibre-frame=mesh|unstretched, no-contact, no-bands, no-muscle-contact, slave-contact-tangent, regularized-pivots, uniform-shift, ls5-path, no-predictor, quadratic, retry-from-last, exact-sections)");
     }

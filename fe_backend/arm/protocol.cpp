@@ -315,6 +315,23 @@ fe::Problem arm_problem(const ArmModel& model, const ProtocolOptions& options) {
   h.angle_max = rad(options.theta_max_deg - model.theta_ini_deg);
   h.stop_stiffness = options.stop_stiffness_Nmm_per_rad;
   h.follow_length = options.follow_length_mm;
+  if (options.follow_past_elbow_mm > 0.0) {
+    h.follow_weights.assign(mesh.num_nodes(), 0.0);
+    for (const MusclePart& m : model.muscles) {
+      const Eigen::Vector3d o = centroid(mesh, mesh.node_set(m.origin_set()));
+      const Eigen::Vector3d line = centroid(mesh, mesh.node_set(m.insertion_set())) - o;
+      const Eigen::Vector3d along = line.normalized();
+      // Where the origin-insertion line passes the elbow: its point nearest the hinge's axis
+      // point, as a distance along it.
+      const double elbow = (model.hinge_point - o).dot(along);
+      for (int e = 0; e < mesh.num_tets(); ++e)
+        if (mesh.region_names[mesh.tet_region[e]].rfind(m.name + ".", 0) == 0)
+          for (int a : mesh.tets[e]) {
+            const double beyond = (mesh.nodes.col(a) - o).dot(along) - elbow;
+            h.follow_weights[a] = std::clamp(beyond / options.follow_past_elbow_mm, 0.0, 1.0);
+          }
+    }
+  }
   p.hinge = h;
 
   // Contact candidates: boundary nodes that are neither tied to a bone nor already inside the

@@ -82,6 +82,14 @@ struct ProtocolOptions {
   // converged the first 88 of the 150 DOE points at the first attempt with r the same to 5e-4
   // (docs/arm.md "Following frames").
   double follow_length_mm = 60.0;
+  // And the muscle nodes past the elbow (mm; 0: off; backend key follow_past_elbow_mm): along
+  // the line from each muscle's origin to its insertion, a node beyond the point nearest the
+  // hinge's axis point follows with weight (distance beyond it) / this length, at most 1, or its
+  // follow_length weight where that is larger (fe::RigidHinge::follow_weights). The
+  // brachioradialis belly lies along the forearm, 60-200 mm from its insertion, and turns with
+  // it: in LS-3 the secant missed a node of it by 0.14-0.25 mm per increment, and two of the
+  // 4-5 Newton iterations of each increment went to that (docs/arm.md "Following frames").
+  double follow_past_elbow_mm = 60.0;
   double muscle_contact_stiffness = 0.0;         // N/mm per node; 0: contact_stiffness
   double muscle_contact_search_mm = 20.0;
   double muscle_contact_max_depth_mm = 1.5;

@@ -341,10 +341,12 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
 void Assembler::follow_weights() {
   follow_weight_.clear();
   following_.clear();
-  if (!problem_.hinge || !(problem_.hinge->follow_length > 0.0)) return;
+  if (!problem_.hinge) return;
+  const RigidHinge& hinge = *problem_.hinge;
+  if (!(hinge.follow_length > 0.0) && hinge.follow_weights.empty()) return;
   const Mesh& mesh = problem_.mesh;
   const int nn = mesh.num_nodes();
-  const double length = problem_.hinge->follow_length;
+  const double length = std::max(hinge.follow_length, 0.0);
   std::vector<std::vector<std::pair<int, double>>> edges(nn);
   for (const auto& t : mesh.tets)
     for (int i = 0; i < 4; ++i)
@@ -376,8 +378,10 @@ void Assembler::follow_weights() {
   follow_weight_.assign(nn, 0.0);
   for (int a = 0; a < nn; ++a) {
     const bool free = equation_[3 * a] >= 0 && equation_[3 * a + 1] >= 0 && equation_[3 * a + 2] >= 0;
-    if (carried_[a] || !free || !(d[a] < length)) continue;
-    follow_weight_[a] = 1.0 - d[a] / length;
+    const double w = std::max(d[a] < length ? 1.0 - d[a] / length : 0.0,
+                              hinge.follow_weights.empty() ? 0.0 : hinge.follow_weights[a]);
+    if (carried_[a] || !free || !(w > 0.0)) continue;
+    follow_weight_[a] = w;
     following_.push_back(a);
   }
 }

@@ -71,6 +71,15 @@ void validate(const Problem& problem) {
     if (!(h.axis_direction.norm() > 0.0))
       throw std::invalid_argument("hinge: axis direction has zero length");
     if (!(h.mass >= 0.0)) throw std::invalid_argument("hinge: mass must be >= 0");
+    if (!h.follow_weights.empty()) {
+      if (static_cast<int>(h.follow_weights.size()) != mesh.num_nodes())
+        throw std::invalid_argument("hinge: follow_weights has " + std::to_string(h.follow_weights.size()) +
+                                    " entries for " + std::to_string(mesh.num_nodes()) + " nodes");
+      for (std::size_t a = 0; a < h.follow_weights.size(); ++a)
+        if (!(h.follow_weights[a] >= 0.0 && h.follow_weights[a] <= 1.0))
+          throw std::invalid_argument("hinge: follow_weights of node " + std::to_string(a) + " is " +
+                                      std::to_string(h.follow_weights[a]) + ", not in [0, 1]");
+    }
   }
   for (const ContactCapsule& c : problem.contacts) {
     const std::string where = "contact capsule '" + c.name + "'";

@@ -64,6 +64,11 @@ struct RigidHinge {
   // free nodes on the arcs the carried ones follow instead of along their tangents
   // (docs/fe.md §2). Nodes with a prescribed component do not follow. 0: off.
   double follow_length = 0.0;
+  // Following weights given per node (empty: none; else one per mesh node, in [0, 1]): a free
+  // node follows with the larger of its weight here and its follow_length weight. For nodes far
+  // along the mesh from the carried ones that still turn with them: the arm's brachioradialis
+  // belly lies along the forearm, 60-200 mm from its insertion (docs/arm.md "Following frames").
+  std::vector<double> follow_weights;
 };
 
 // Frictionless penalty contact of deformable nodes with a rigid capsule (the segment a-b swept by
