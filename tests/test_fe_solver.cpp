@@ -276,30 +276,21 @@ TEST(FeAssembly, GivenFollowWeightsTakeTheLargerWeightAndAnExactTangent) {
     as.positions(z, loads, x);
     EXPECT_LT((as.unknowns(x - p.mesh.nodes, as.theta(z)) - z).cwiseAbs().maxCoeff(), 1e-12);
   }
+  // The message of setting up an assembler for p ("" if none).
+  auto refusal = [](const Problem& p) -> std::string {
+    try {
+      const Assembler as(p);
+    } catch (const std::invalid_argument& e) {
+      return e.what();
+    }
+    return "";
+  };
   Problem p = hinged_bar_problem();
   p.hinge->follow_weights.assign(3, 0.5);
-  EXPECT_THROW(
-      {
-        try {
-          const Assembler as(p);
-        } catch (const std::invalid_argument& e) {
-          EXPECT_NE(std::string(e.what()).find("follow_weights has 3 entries"), std::string::npos) << e.what();
-          throw;
-        }
-      },
-      std::invalid_argument);
+  EXPECT_NE(refusal(p).find("follow_weights has 3 entries"), std::string::npos) << refusal(p);
   p.hinge->follow_weights.assign(p.mesh.num_nodes(), 0.5);
   p.hinge->follow_weights[7] = 1.5;
-  EXPECT_THROW(
-      {
-        try {
-          const Assembler as(p);
-        } catch (const std::invalid_argument& e) {
-          EXPECT_NE(std::string(e.what()).find("follow_weights of node 7"), std::string::npos) << e.what();
-          throw;
-        }
-      },
-      std::invalid_argument);
+  EXPECT_NE(refusal(p).find("follow_weights of node 7"), std::string::npos) << refusal(p);
 }
 
 TEST(FeAssembly, ThreadedAssemblyMatchesOneThread) {
