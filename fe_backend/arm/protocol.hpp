@@ -88,7 +88,8 @@ struct ProtocolOptions {
   // follow_length weight where that is larger (fe::RigidHinge::follow_weights). The
   // brachioradialis belly lies along the forearm, 60-200 mm from its insertion, and turns with
   // it: in LS-3 the secant missed a node of it by 0.14-0.25 mm per increment, and two of the
-  // 4-5 Newton iterations of each increment went to that (docs/arm.md "Following frames").
+  // 4-5 Newton iterations of each increment went to that (docs/arm.md "Following frames past
+  // the elbow").
   double follow_past_elbow_mm = 60.0;
   double muscle_contact_stiffness = 0.0;         // N/mm per node; 0: contact_stiffness
   double muscle_contact_search_mm = 20.0;

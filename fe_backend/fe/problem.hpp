@@ -67,7 +67,8 @@ struct RigidHinge {
   // Following weights given per node (empty: none; else one per mesh node, in [0, 1]): a free
   // node follows with the larger of its weight here and its follow_length weight. For nodes far
   // along the mesh from the carried ones that still turn with them: the arm's brachioradialis
-  // belly lies along the forearm, 60-200 mm from its insertion (docs/arm.md "Following frames").
+  // belly lies along the forearm, 60-200 mm from its insertion (docs/arm.md "Following frames
+  // past the elbow").
   std::vector<double> follow_weights;
 };
 
