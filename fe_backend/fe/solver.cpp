@@ -259,15 +259,18 @@ int ls_solve(SUNLinearSolver S, SUNMatrix, N_Vector x, N_Vector b, realtype) {
                                            ctx->theta_equation, hinge_bound, &limited,
                                            forcing_term(*ctx, rhs, n));
   if (limited) ++ctx->limited_hinge_steps;
+  // The search's residuals count as assembly, not as solve time.
+  const double assembly0 = ctx->assembly_seconds;
   if (ok && ctx->energy_search_tolerance > 0.0 && ctx->pseudo_shift == 0.0 && ctx->iterate.size() == n)
     energy_line_search(*ctx, rhs, N_VGetArrayPointer_Serial(x));
+  const double search_seconds = ctx->assembly_seconds - assembly0;
   // A reused factor that no longer fits is replaced inside the solve: count that factorization
   // as one.
   const double refactor_seconds = linear.factorization_seconds() - f0;
   ctx->factorization_seconds += refactor_seconds;
   ctx->factorizations += linear.factorizations() - n0;
   if (linear.factorizations() > n0 && linear.last_was_fallback()) ++ctx->fallbacks;
-  ctx->solve_seconds += seconds_since(t0) - refactor_seconds;
+  ctx->solve_seconds += seconds_since(t0) - refactor_seconds - search_seconds;
   ctx->minres_iterations += linear.minres_iterations() - minres0;
   ctx->damped_steps += linear.damped_steps() - damped0;
   return ok ? SUNLS_SUCCESS : SUNLS_PACKAGE_FAIL_REC;
