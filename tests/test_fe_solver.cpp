@@ -626,7 +626,8 @@ TEST(FeSolver, FollowingFramesReachTheSameEquilibrium) {
   const SolveSummary a = solve(p, options, &plain);
   ASSERT_TRUE(a.converged) << a.report();
   p.hinge->follow_length = 25.0;
-  ASSERT_GT(Assembler(p).following_nodes(), 0);
+  const int following_by_length = Assembler(p).following_nodes();
+  ASSERT_GT(following_by_length, 0);
   const SolveSummary b = solve(p, options, &following);
   ASSERT_TRUE(b.converged) << b.report();
   EXPECT_GT(std::abs(a.steps[0].hinge_angle), 0.05);
@@ -639,11 +640,7 @@ TEST(FeSolver, FollowingFramesReachTheSameEquilibrium) {
   const double x0 = p.mesh.nodes.row(0).minCoeff(), x1 = p.mesh.nodes.row(0).maxCoeff();
   for (int a = 0; a < p.mesh.num_nodes(); ++a) p.hinge->follow_weights[a] = (p.mesh.nodes(0, a) - x0) / (x1 - x0);
   State weighted;
-  ASSERT_GT(Assembler(p).following_nodes(), Assembler([&] {
-              Problem q = p;
-              q.hinge->follow_weights.clear();
-              return q;
-            }()).following_nodes());
+  ASSERT_GT(Assembler(p).following_nodes(), following_by_length);
   const SolveSummary c = solve(p, options, &weighted);
   ASSERT_TRUE(c.converged) << c.report();
   EXPECT_NEAR(c.steps[0].hinge_angle, a.steps[0].hinge_angle, 1e-10);

@@ -46,6 +46,18 @@ Eigen::Vector3d centroid(const fe::Mesh& mesh, const std::vector<int>& nodes) {
   return nodes.empty() ? c : Eigen::Vector3d(c / static_cast<double>(nodes.size()));
 }
 
+// Muscle m's nodes, ascending: those of the tets of its regions ("<muscle>.<part>").
+std::vector<int> muscle_nodes(const fe::Mesh& mesh, const MusclePart& m) {
+  std::vector<char> mine(mesh.num_nodes(), 0);
+  for (int e = 0; e < mesh.num_tets(); ++e)
+    if (mesh.region_names[mesh.tet_region[e]].rfind(m.name + ".", 0) == 0)
+      for (int a : mesh.tets[e]) mine[a] = 1;
+  std::vector<int> nodes;
+  for (int a = 0; a < mesh.num_nodes(); ++a)
+    if (mine[a]) nodes.push_back(a);
+  return nodes;
+}
+
 std::string fmt(const char* f, double v) {
   char b[64];
   std::snprintf(b, sizeof b, f, v);
@@ -324,12 +336,10 @@ fe::Problem arm_problem(const ArmModel& model, const ProtocolOptions& options) {
       // Where the origin-insertion line passes the elbow: its point nearest the hinge's axis
       // point, as a distance along it.
       const double elbow = (model.hinge_point - o).dot(along);
-      for (int e = 0; e < mesh.num_tets(); ++e)
-        if (mesh.region_names[mesh.tet_region[e]].rfind(m.name + ".", 0) == 0)
-          for (int a : mesh.tets[e]) {
-            const double beyond = (mesh.nodes.col(a) - o).dot(along) - elbow;
-            h.follow_weights[a] = std::clamp(beyond / options.follow_past_elbow_mm, 0.0, 1.0);
-          }
+      for (int a : muscle_nodes(mesh, m)) {
+        const double beyond = (mesh.nodes.col(a) - o).dot(along) - elbow;
+        h.follow_weights[a] = std::clamp(beyond / options.follow_past_elbow_mm, 0.0, 1.0);
+      }
     }
   }
   p.hinge = h;
@@ -459,15 +469,10 @@ ArmSimulation::ArmSimulation(const ArmModel& model, const Prestretch& prestretch
       const MusclePart& m = model.muscles[mi];
       const Eigen::Vector3d o = centroid(mesh, mesh.node_set(m.origin_set()));
       const Eigen::Vector3d axis = centroid(mesh, mesh.node_set(m.insertion_set())) - o;
-      std::vector<char> mine(mesh.num_nodes(), 0);
-      for (int e = 0; e < mesh.num_tets(); ++e)
-        if (mesh.region_names[mesh.tet_region[e]].rfind(m.name + ".", 0) == 0)
-          for (int a : mesh.tets[e]) mine[a] = 1;
-      for (int a = 0; a < mesh.num_nodes(); ++a)
-        if (mine[a]) {
-          impl_->follow[a] = std::clamp((mesh.nodes.col(a) - o).dot(axis) / axis.squaredNorm(), 0.0, 1.0);
-          impl_->muscle_of[a] = static_cast<int>(mi);
-        }
+      for (int a : muscle_nodes(mesh, m)) {
+        impl_->follow[a] = std::clamp((mesh.nodes.col(a) - o).dot(axis) / axis.squaredNorm(), 0.0, 1.0);
+        impl_->muscle_of[a] = static_cast<int>(mi);
+      }
     }
   } catch (...) {
     delete impl_;

@@ -347,33 +347,35 @@ void Assembler::follow_weights() {
   const Mesh& mesh = problem_.mesh;
   const int nn = mesh.num_nodes();
   const double length = std::max(hinge.follow_length, 0.0);
-  std::vector<std::vector<std::pair<int, double>>> edges(nn);
-  for (const auto& t : mesh.tets)
-    for (int i = 0; i < 4; ++i)
-      for (int j = i + 1; j < 4; ++j) {
-        const double l = (mesh.nodes.col(t[i]) - mesh.nodes.col(t[j])).norm();
-        edges[t[i]].emplace_back(t[j], l);
-        edges[t[j]].emplace_back(t[i], l);
-      }
   // Distances from the carried set along the edges (Dijkstra from all carried nodes), up to
-  // `length`.
+  // `length` (none needed without it: only the given weights then).
   std::vector<double> d(nn, length);
-  using Entry = std::pair<double, int>;
-  std::priority_queue<Entry, std::vector<Entry>, std::greater<Entry>> queue;
-  for (int a = 0; a < nn; ++a)
-    if (carried_[a]) {
-      d[a] = 0.0;
-      queue.emplace(0.0, a);
-    }
-  while (!queue.empty()) {
-    const auto [da, a] = queue.top();
-    queue.pop();
-    if (da > d[a]) continue;
-    for (const auto& [b, l] : edges[a])
-      if (da + l < d[b]) {
-        d[b] = da + l;
-        queue.emplace(d[b], b);
+  if (length > 0.0) {
+    std::vector<std::vector<std::pair<int, double>>> edges(nn);
+    for (const auto& t : mesh.tets)
+      for (int i = 0; i < 4; ++i)
+        for (int j = i + 1; j < 4; ++j) {
+          const double l = (mesh.nodes.col(t[i]) - mesh.nodes.col(t[j])).norm();
+          edges[t[i]].emplace_back(t[j], l);
+          edges[t[j]].emplace_back(t[i], l);
+        }
+    using Entry = std::pair<double, int>;
+    std::priority_queue<Entry, std::vector<Entry>, std::greater<Entry>> queue;
+    for (int a = 0; a < nn; ++a)
+      if (carried_[a]) {
+        d[a] = 0.0;
+        queue.emplace(0.0, a);
       }
+    while (!queue.empty()) {
+      const auto [da, a] = queue.top();
+      queue.pop();
+      if (da > d[a]) continue;
+      for (const auto& [b, l] : edges[a])
+        if (da + l < d[b]) {
+          d[b] = da + l;
+          queue.emplace(d[b], b);
+        }
+    }
   }
   follow_weight_.assign(nn, 0.0);
   for (int a = 0; a < nn; ++a) {
