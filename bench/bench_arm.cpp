@@ -2,7 +2,7 @@
 //           [--max-hinge-step DEG] [--max-turn DEG] [--pt-decay D] [--crawl N] [--volumes nodal|patch] [--ls5-path]
 //           [--no-predictor] [--quadratic] [--no-tables] [--pt-sticky] [--no-line-search-retry] [--search]
 //           [--sequenced] [--exact-sections] [--follow MM] [--energy-ls ETA]
-//           [--gravity-increments N] [--follow-past-elbow MM] [--verbose]
+//           [--gravity-increments N] [--follow-past-elbow MM] [--stall-acceptance F] [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
 // solves, peak RSS, and the time per Newton iteration split into assembly, factorization and
@@ -20,6 +20,7 @@
 // (SolverOptions::energy_line_search; 0: off). --gravity-increments N: LS-3's initial increments
 // (ProtocolOptions::gravity_increments; 4 as before 2026-12-21's change). --follow-past-elbow MM:
 // ProtocolOptions::follow_past_elbow_mm (0: off, as before the evening of 2026-12-21).
+// --stall-acceptance F: SolverOptions::stall_acceptance (0: off, as before 2026-12-21's last change).
 // --volumes nodal|patch: the volume averaging (ProtocolOptions::volume_averaging). --ls5-path:
 // LS-5 along its path from LS-4, not from LS-3's state (ProtocolOptions::ls5_from_ls3).
 // --no-predictor: no tangent predictor for the first increment of a step that changes no
@@ -70,6 +71,7 @@ int main(int argc, char** argv) {
   bool regularize = arm::ProtocolOptions{}.solver.regularize_pivots;
   int max_regularized = arm::ProtocolOptions{}.solver.max_regularized_pivots;
   double energy_ls = arm::ProtocolOptions{}.solver.energy_line_search;
+  double stall_acceptance = arm::ProtocolOptions{}.solver.stall_acceptance;
   int gravity_increments = arm::ProtocolOptions{}.gravity_increments;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -93,6 +95,7 @@ int main(int argc, char** argv) {
     else if (a == "--crawl" && i + 1 < argc) crawl_window = std::atoi(argv[++i]);
     else if (a == "--follow" && i + 1 < argc) follow_mm = std::atof(argv[++i]);
     else if (a == "--energy-ls" && i + 1 < argc) energy_ls = std::atof(argv[++i]);
+    else if (a == "--stall-acceptance" && i + 1 < argc) stall_acceptance = std::atof(argv[++i]);
     else if (a == "--gravity-increments" && i + 1 < argc) gravity_increments = std::atoi(argv[++i]);
     else if (a == "--follow-past-elbow" && i + 1 < argc) follow_past_elbow_mm = std::atof(argv[++i]);
     else if (a == "--regularized-pivots" && i + 1 < argc) {
@@ -133,6 +136,7 @@ int main(int argc, char** argv) {
       po.solver.regularize_pivots = regularize;
       if (regularize) po.solver.max_regularized_pivots = max_regularized;
       po.solver.energy_line_search = energy_ls;
+      po.solver.stall_acceptance = stall_acceptance;
       po.gravity_increments = gravity_increments;
       po.volume_averaging = averaging;
       po.ls5_from_ls3 = ls5_from_ls3;

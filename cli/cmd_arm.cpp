@@ -115,7 +115,7 @@ void register_arm(CLI::App& app) {
   auto solver_options = [&](CLI::App* c) {
     c->add_option("--options", args->options,
                   "protocol options as in a study's arm spec: pieces=N, increments=N, gravity_increments=N, contact_k=, muscle_contact_k=, "
-                  "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, energy_ls=, pt_decay=, crawl=, volumes=nodal|patch, "
+                  "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, energy_ls=, stall_acceptance=, pt_decay=, crawl=, volumes=nodal|patch, "
                   "fibre-frame=mesh|unstretched, no-contact, no-bands, no-muscle-contact, slave-contact-tangent, regularized-pivots, uniform-shift, follow_mm=, ls5-path, no-predictor, quadratic, retry-from-last, exact-sections");
     c->add_option("--rtol", args->rtol, "Newton relative residual tolerance (default 0: absolute test only)")
         ->check(CLI::NonNegativeNumber);

@@ -1064,6 +1064,70 @@ TEST(FeSolver, FailedIncrementNamesItsLargestResidual) {
   EXPECT_GT(p.mesh.nodes(0, node), 0.0);   // a free node, not on the held end x = 0
 }
 
+// A solve that fails after passing within stall_acceptance times the tolerance ends at the best
+// state it evaluated. A bar's single increment is given the k Newton iterations that first reach
+// a new smallest residual r_k after the first; the reference is the same k iterations run to a
+// tolerance that accepts their end, so both must end at the same state, and the stall must accept
+// it only within its factor.
+TEST(FeSolver, StallAcceptanceEndsAtTheBestState) {
+  Problem p = held_small_bar();
+  set_traction_step(p, Eigen::Vector3d(0.01, 0.0, 0.0), FibreLoad{0.0, 0.0}, 1);
+  SolverOptions options;
+  options.residual_tolerance = 0.0;   // the absolute test alone
+  options.pseudo_transient = false;
+  options.retry_other_strategy = false;
+  options.min_increment = 1.0;   // no cut-back: a failed increment fails the step
+  options.tangent_predictor = false;   // whose solve would count as an iteration
+
+  // Newton's residuals to 1e-14: 0.013, 0.69, 0.026, 0.016, 6.5e-4, 1.5e-4, ... N; k = 4.
+  SolverOptions tight = options;
+  tight.absolute_residual_tolerance = 1e-14;
+  const SolveSummary full = solve(p, tight);
+  ASSERT_TRUE(full.converged) << full.report();
+  const std::vector<double> r = full.steps[0].history.back().residual_norms;
+  std::size_t k = 2;
+  while (k + 1 < r.size() && !(r[k] < *std::min_element(r.begin(), r.begin() + k))) ++k;
+  ASSERT_LT(k + 1, r.size());   // a new smallest residual before the last
+  ASSERT_GE(k, 3u);             // after a raised one: the best state is not the last but one
+  const double r_k = r[k];
+  SolverOptions loose = options;
+  loose.absolute_residual_tolerance = 1.01 * r_k;
+  State reference;
+  const SolveSummary at_k = solve(p, loose, &reference);
+  ASSERT_TRUE(at_k.converged) << at_k.report();
+  ASSERT_EQ(at_k.steps[0].newton_iterations, static_cast<int>(k));
+
+  // The tolerance at r_k / 1.5, k iterations: they fail, r_k is within a factor 2 but not 1.2.
+  options.absolute_residual_tolerance = r_k / 1.5;
+  options.max_newton_iterations = static_cast<int>(k);
+  const SolveSummary off = solve(p, options);
+  EXPECT_FALSE(off.converged);
+  EXPECT_EQ(off.steps[0].stall_accepted, 0);
+  options.stall_acceptance = 1.2;
+  const SolveSummary narrow = solve(p, options);
+  EXPECT_FALSE(narrow.converged);
+  EXPECT_EQ(narrow.steps[0].stall_accepted, 0);
+
+  options.stall_acceptance = 2.0;
+  State state;
+  const SolveSummary accepted = solve(p, options, &state);
+  ASSERT_TRUE(accepted.converged) << accepted.report();
+  EXPECT_EQ(accepted.steps[0].stall_accepted, 1);
+  EXPECT_EQ(accepted.steps[0].failed_increments, 0);
+  const IncrementRecord& record = accepted.steps[0].history.back();
+  EXPECT_NE(record.message.find("at its best iterate, 1.5 times the tolerance"), std::string::npos)
+      << record.message;
+  EXPECT_NEAR(record.residual_norms.back(), r_k, 1e-12 * r_k);
+  const double u_max = reference.displacement.cwiseAbs().maxCoeff();
+  ASSERT_GT(u_max, 1e-3);
+  EXPECT_LT((state.displacement - reference.displacement).cwiseAbs().maxCoeff(), 1e-12 * u_max);
+  // The support's reaction is that state's, not the start's (0) or the last iterate's.
+  const Eigen::Vector3d f = accepted.steps[0].reaction_force.at("xmin");
+  const Eigen::Vector3d f_ref = at_k.steps[0].reaction_force.at("xmin");
+  ASSERT_GT(f_ref.norm(), 1e-3);
+  EXPECT_LT((f - f_ref).norm(), 1e-10 * f_ref.norm());
+}
+
 TEST(FeSolver, AbsurdLoadEndsWithFailureReport) {
   Problem p = held_small_bar();
   Traction t;

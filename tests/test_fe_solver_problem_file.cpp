@@ -58,6 +58,7 @@ tangent_predictor = false
 retry_from_last_equilibrium = false
 secant_attempt_iterations = 7
 energy_line_search = 0.5
+stall_acceptance = 3.0
 )";
 
 std::string error_of(const std::string& text) {
@@ -103,6 +104,7 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   EXPECT_EQ(f.options.assembly_threads, 2);
   EXPECT_DOUBLE_EQ(f.options.divergence_factor, 50.0);
   EXPECT_DOUBLE_EQ(f.options.energy_line_search, 0.5);
+  EXPECT_DOUBLE_EQ(f.options.stall_acceptance, 3.0);
   EXPECT_FALSE(f.options.tangent_predictor);
   EXPECT_TRUE(SolverOptions{}.tangent_predictor);
   EXPECT_FALSE(f.options.retry_from_last_equilibrium);
@@ -194,6 +196,9 @@ TEST(FeProblemFile, OtherBadInput) {
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "energy_line_search = 0.5", "energy_line_search = -1"))
                 .find("p.toml:45: [solver].energy_line_search must be >= 0"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "stall_acceptance = 3.0", "stall_acceptance = 0.5"))
+                .find("p.toml:46: [solver].stall_acceptance must be >= 1 (0: off)"),
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "assembly_threads = 2", "assembly_threads = -1"))
                 .find("[solver].assembly_threads must be >= 0"),

@@ -114,6 +114,11 @@ fe::SolverOptions arm_solver_options() {
   // searching only where the full step also raised ‖R‖∞, took fewer, but point 13 then needed
   // the retry (docs/arm.md "The energy line search").
   o.energy_line_search = 0.25;
+  // An increment whose Newton solve fails after it passed within twice the tolerance ends at its
+  // best iterate (fe::SolverOptions::stall_acceptance): over the 16-point sample 7,779 Newton
+  // iterations against 8,066, r the same to 0.0001 at every point; it acted at 2 of them and
+  // at the paper's optimum, where it took 431 against 425 (docs/arm.md "Accepted at the stall").
+  o.stall_acceptance = 2.0;
   // One thread per design point: a study runs as many design points at once as there are cores.
   o.assembly_threads = 1;
   return o;

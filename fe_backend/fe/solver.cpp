@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <limits>
 #include <sstream>
 #include <stdexcept>
 
@@ -58,6 +59,10 @@ struct NewtonContext {
   Eigen::VectorXd cached_z, cached_R;
   bool cached_valid = false;
   int searched_steps = 0;
+  // The state with the smallest ||R||_inf this solve evaluated (SolverOptions::stall_acceptance).
+  bool keep_best = false;
+  double best_norm = 0.0;
+  Eigen::VectorXd best_iterate;
 };
 
 // True when the last `window` residual norms brought no new minimum below 0.9 × the best before.
@@ -75,6 +80,15 @@ double inf_norm(const double* v, long n) {
   return m;
 }
 
+// Every state KINSOL evaluates is a candidate for SolverOptions::stall_acceptance.
+void keep_if_best(NewtonContext& ctx, const Eigen::Ref<const Eigen::VectorXd>& z, const Eigen::VectorXd& R) {
+  if (!ctx.keep_best) return;
+  const double r = R.size() ? R.cwiseAbs().maxCoeff() : 0.0;
+  if (!(r < ctx.best_norm)) return;
+  ctx.best_norm = r;
+  ctx.best_iterate = z;
+}
+
 int system_function(N_Vector u, N_Vector f, void* user_data) {
   auto* ctx = static_cast<NewtonContext*>(user_data);
   const long n = N_VGetLength_Serial(u);
@@ -82,6 +96,7 @@ int system_function(N_Vector u, N_Vector f, void* user_data) {
   if (ctx->cached_valid && ctx->cached_z.size() == n &&
       std::equal(z.data(), z.data() + n, ctx->cached_z.data())) {
     Eigen::Map<Eigen::VectorXd>(N_VGetArrayPointer_Serial(f), n) = ctx->cached_R;
+    keep_if_best(*ctx, z, ctx->cached_R);
     return 0;
   }
   Eigen::VectorXd R;
@@ -101,6 +116,7 @@ int system_function(N_Vector u, N_Vector f, void* user_data) {
     return 1;   // recoverable: KINSOL backtracks or gives up; the increment is then cut back
   }
   Eigen::Map<Eigen::VectorXd>(N_VGetArrayPointer_Serial(f), n) = R;
+  keep_if_best(*ctx, z, R);
   return 0;
 }
 
@@ -396,6 +412,9 @@ class NewtonSolver {
     ctx_.error.clear();
     ctx_.cached_valid = false;   // another load: a residual kept from the last solve is stale
     ctx_.iterate.resize(0);
+    ctx_.keep_best = options_.stall_acceptance > 0.0;
+    ctx_.best_norm = std::numeric_limits<double>::infinity();
+    ctx_.best_iterate.resize(0);
     Eigen::VectorXd R;
     {
       const auto t0 = Clock::now();
@@ -453,6 +472,22 @@ class NewtonSolver {
       if (ctx_.assembler->residual(z_new, loads, R))
         record.message += "; " + largest_residual_location(*ctx_.assembler, R);
       ctx_.assembly_seconds += seconds_since(t0);
+    }
+    if (!ok && options_.stall_acceptance > 0.0 && ctx_.best_iterate.size() == n_ &&
+        ctx_.best_norm <= options_.stall_acceptance * target) {
+      // Evaluated once more for its details: in angle mode the caller keeps the hinge's reaction.
+      const auto t0 = Clock::now();
+      const bool valid = ctx_.assembler->residual(ctx_.best_iterate, loads, R, &details);
+      ctx_.assembly_seconds += seconds_since(t0);
+      if (valid) {
+        z_new = ctx_.best_iterate;
+        record.residual_norms.push_back(R.cwiseAbs().maxCoeff());
+        char ratio[48];
+        std::snprintf(ratio, sizeof ratio, "%.3g times the tolerance", ctx_.best_norm / target);
+        record.message = std::string("at its best iterate, ") + ratio + ", after " + record.message;
+        record.stall_accepted = true;
+        ok = true;
+      }
     }
     if (ok) z = z_new;
     record.converged = ok;
@@ -563,6 +598,7 @@ nlohmann::json StepSummary::to_json() const {
   j["reused_factors"] = reused_factors;
   j["minres_iterations"] = minres_iterations;
   j["pseudo_transient_increments"] = pseudo_transient_increments;
+  j["stall_accepted"] = stall_accepted;
   j["damped_steps"] = damped_steps;
   j["limited_hinge_steps"] = limited_hinge_steps;
   j["energy_searched_steps"] = energy_searched_steps;
@@ -810,11 +846,16 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
             ++out.pseudo_transient_increments;
             pseudo_transient_first = options.pseudo_transient_sticky;
           }
+          if (attempt.stall_accepted) {
+            ++out.stall_accepted;
+            label += " " + attempt.message;
+          }
           attempt.message = label;   // which attempt solved the increment
           record = attempt;
           break;
         }
-        failures += (failures.empty() ? "" : "; ") + label + ": " + attempt.message;
+        failures += (failures.empty() ? "" : "; ") + label + " (" + std::to_string(attempt.newton_iterations) +
+                    " iterations): " + attempt.message;
         record = attempt;
       }
       record.newton_iterations = spent;
@@ -835,9 +876,11 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
           std::snprintf(buf, sizeof buf, ", hinge %+.2f deg", assembler.theta(z) * 180.0 / M_PI);
           hinge = buf;
         }
-        std::fprintf(stderr, "  %s: load %.4f%s, %d Newton iterations, %s %s (step %.1f s); |R| (N):%s\n",
+        // A converged increment names the attempts that failed before it: where the iterations went.
+        const std::string before = ok && !failures.empty() ? " after " + failures : "";
+        std::fprintf(stderr, "  %s: load %.4f%s, %d Newton iterations, %s %s%s (step %.1f s); |R| (N):%s\n",
                      out.name.c_str(), next, hinge.c_str(), record.newton_iterations, ok ? "converged" : "FAILED",
-                     record.message.c_str(), seconds_since(t_step), norms.c_str());
+                     record.message.c_str(), before.c_str(), seconds_since(t_step), norms.c_str());
       }
       out.history.push_back(record);
       if (ok) {

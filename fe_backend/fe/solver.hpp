@@ -88,6 +88,13 @@ struct SolverOptions {
   // Give up on a Newton solve after this many iterations without a new smallest residual (0:
   // never), instead of spending all max_newton_iterations on a diverging or cycling iterate.
   int stagnation_iterations = 6;
+  // A Newton or pseudo-transient solve that fails (stagnation, divergence, its budget) after it
+  // has passed within this many times the tolerance ends at its best iterate, converged (0:
+  // off). On the coarse arm Newton reaches 1.05–1.13 times the tolerance in the hinge's moment
+  // equation, where the forearm's stiffness is a few N·mm per degree, then leaps off it; the line
+  // search and the continuation that followed spent 20–30 iterations on the last 5–13 % of the
+  // tolerance (docs/arm.md "Accepted at the stall"). Counted as StepSummary::stall_accepted.
+  double stall_acceptance = 0.0;
   // Give up on a Newton solve whose residual has been above this many times its starting value in
   // two iterations in a row (0: never). A full step of nearly incompressible tissue may raise
   // ‖R‖ once (see line_search); two raised far above the start mean the iterate has left the
@@ -170,6 +177,7 @@ struct IncrementRecord {
   int newton_iterations = 0;
   std::vector<double> residual_norms;  // ||R||_inf (N) at the start of each Newton iteration + final
   std::string message;                 // why it failed, or which attempt solved it
+  bool stall_accepted = false;         // ended at its best iterate (SolverOptions::stall_acceptance)
 };
 
 struct StepSummary {
@@ -186,6 +194,7 @@ struct StepSummary {
   int damped_steps = 0;                // stalled MINRES solves replaced by the shifted step
   int limited_hinge_steps = 0;         // Newton steps held to max_hinge_step
   int energy_searched_steps = 0;       // Newton steps scaled by the energy line search
+  int stall_accepted = 0;              // increments ended at their best iterate (stall_acceptance)
   double wall_seconds = 0.0;
   double assembly_seconds = 0.0, factorization_seconds = 0.0, solve_seconds = 0.0;
   double max_displacement = 0.0;       // mm, over all nodes at the end of the step
