@@ -1126,6 +1126,17 @@ TEST(FeSolver, StallAcceptanceEndsAtTheBestState) {
   const Eigen::Vector3d f_ref = at_k.steps[0].reaction_force.at("xmin");
   ASSERT_GT(f_ref.norm(), 1e-3);
   EXPECT_LT((f - f_ref).norm(), 1e-10 * f_ref.norm());
+
+  // The best state need not be the last: one iteration raises ‖R‖ from r_0 to r_1 > r_0, so at a
+  // tolerance of r_0 / 1.5 the increment ends where it started (the reference configuration).
+  ASSERT_GT(r[1], r[0]);
+  options.absolute_residual_tolerance = r[0] / 1.5;
+  options.max_newton_iterations = 1;
+  State start;
+  const SolveSummary at_start = solve(p, options, &start);
+  ASSERT_TRUE(at_start.converged) << at_start.report();
+  EXPECT_EQ(at_start.steps[0].stall_accepted, 1);
+  EXPECT_EQ(start.displacement.cwiseAbs().maxCoeff(), 0.0);
 }
 
 TEST(FeSolver, AbsurdLoadEndsWithFailureReport) {
