@@ -826,6 +826,9 @@ TEST(FeSolver, CrawlingPseudoTransientIsCutBackEarly) {
   const IncrementRecord& first = crawl.steps[0].history.front();
   ASSERT_FALSE(first.converged);
   EXPECT_NE(first.message.find("crawling"), std::string::npos) << first.message;
+  // A deliberate stop says so, without KINSOL's "the Jacobian routine failed" that follows it.
+  EXPECT_NE(first.message.find("): stopped: crawling"), std::string::npos) << first.message;
+  EXPECT_EQ(first.message.find("Jacobian"), std::string::npos) << first.message;
   options.crawl_window = 0;
   const SolveSummary patient = solve(p, options);
   const IncrementRecord& first_patient = patient.steps[0].history.front();

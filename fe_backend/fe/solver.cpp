@@ -40,6 +40,7 @@ struct NewtonContext {
   int damped_steps = 0;                 // stalled MINRES solves replaced by the shifted step
   std::vector<double> residual_norms;   // ||R||_inf at the start of each Newton iteration
   std::string error;                    // last problem reported by a callback or by KINSOL
+  bool stopped = false;                 // the Jacobian callback stopped a solve that was not converging
   int stagnation_iterations = 0;        // 0: no stagnation test
   double divergence_factor = 0.0;       // 0: no divergence test (SolverOptions::divergence_factor)
   int crawl_window = 0;                 // 0: no crawl test (SolverOptions::crawl_window)
@@ -126,6 +127,7 @@ int jacobian_function(N_Vector u, N_Vector fu, SUNMatrix, void* user_data, N_Vec
   ctx->residual_norms.push_back(inf_norm(N_VGetArrayPointer_Serial(fu), n));
   if (stagnated(ctx->residual_norms, ctx->stagnation_iterations)) {
     ctx->error = "no progress in " + std::to_string(ctx->stagnation_iterations) + " iterations";
+    ctx->stopped = true;
     return -1;   // unrecoverable: KINSOL stops and the increment is retried or cut back
   }
   if (diverging(ctx->residual_norms, ctx->divergence_factor)) {
@@ -133,6 +135,7 @@ int jacobian_function(N_Vector u, N_Vector fu, SUNMatrix, void* user_data, N_Vec
     std::snprintf(msg, sizeof msg, "diverging: ||R|| above %g times its start in two iterations",
                   ctx->divergence_factor);
     ctx->error = msg;
+    ctx->stopped = true;
     return -1;
   }
   double rate = 0.0, needed = 0.0;
@@ -141,6 +144,7 @@ int jacobian_function(N_Vector u, N_Vector fu, SUNMatrix, void* user_data, N_Vec
     std::snprintf(msg, sizeof msg, "crawling: ||R|| falls by a factor %.3f per iteration, %.0f more "
                   "iterations to the tolerance", rate, needed);
     ctx->error = msg;
+    ctx->stopped = true;
     return -1;
   }
   const Eigen::Map<const Eigen::VectorXd> z(N_VGetArrayPointer_Serial(u), n);
@@ -300,6 +304,8 @@ int ls_free(SUNLinearSolver S) {
 // callback failed).
 void error_handler(int, const char*, const char*, char* msg, void* user_data) {
   auto* ctx = static_cast<NewtonContext*>(user_data);
+  // A deliberate stop: KINSOL's "the Jacobian routine failed" would only mislead the reader.
+  if (ctx->stopped) return;
   ctx->error = ctx->error.empty() ? std::string(msg) : ctx->error + " (" + msg + ")";
 }
 
@@ -410,6 +416,7 @@ class NewtonSolver {
     KINSetNumMaxIters(kmem_, ctx_.iteration_budget);
     ctx_.residual_norms.clear();
     ctx_.error.clear();
+    ctx_.stopped = false;
     ctx_.cached_valid = false;   // another load: a residual kept from the last solve is stale
     ctx_.iterate.resize(0);
     ctx_.keep_best = options_.stall_acceptance > 0.0;
@@ -465,8 +472,9 @@ class NewtonSolver {
     } else {
       // KINGetReturnFlagName returns a malloc'd string that the caller owns.
       char* flag_name = KINGetReturnFlagName(flag);
-      record.message = std::string(flag_name ? flag_name : "KINSOL failure") +
-                       (ctx_.error.empty() ? "" : ": " + ctx_.error);
+      record.message = ctx_.stopped ? "stopped: " + ctx_.error
+                                    : std::string(flag_name ? flag_name : "KINSOL failure") +
+                                          (ctx_.error.empty() ? "" : ": " + ctx_.error);
       std::free(flag_name);
       const auto t0 = Clock::now();
       if (ctx_.assembler->residual(z_new, loads, R))
@@ -484,7 +492,7 @@ class NewtonSolver {
         record.residual_norms.push_back(R.cwiseAbs().maxCoeff());
         char ratio[48];
         std::snprintf(ratio, sizeof ratio, "%.3g times the tolerance", ctx_.best_norm / target);
-        record.message = std::string("at its best iterate, ") + ratio + ", after " + record.message;
+        record.message = std::string("at its best iterate, ") + ratio + " (" + record.message + ")";
         record.stall_accepted = true;
         ok = true;
       }
