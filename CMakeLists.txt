@@ -15,7 +15,7 @@ option(PRESTRETCH_BUILD_BENCH "Build the benchmarks in bench/" ON)
 option(PRESTRETCH_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 
 if(PRESTRETCH_SANITIZE)
-  # UBSan's null and alignment checks instrument every member access, which doubles the build
+  # UBSan's null and alignment checks instrument every member access: a third of the build time
   # (rbf.cpp: 49 s against 34 s at -O1 -g1); AddressSanitizer reports null dereferences itself.
   add_compile_options(-fsanitize=address,undefined -fno-sanitize=null,alignment
                       -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
