@@ -15,6 +15,7 @@
 #include <limits>
 #include <sstream>
 #include <stdexcept>
+#include <utility>
 
 #include "fe_backend/fe/assembly.hpp"
 #include "fe_backend/fe/cholmod_solver.hpp"
@@ -121,31 +122,32 @@ int system_function(N_Vector u, N_Vector f, void* user_data) {
   return 0;
 }
 
+// Ends a solve that is not converging (stagnation, divergence, crawl): an unrecoverable error for
+// KINSOL, after which the increment is retried or cut back; the record says "stopped: <reason>".
+int stop_solve(NewtonContext* ctx, std::string reason) {
+  ctx->error = std::move(reason);
+  ctx->stopped = true;
+  return -1;
+}
+
 int jacobian_function(N_Vector u, N_Vector fu, SUNMatrix, void* user_data, N_Vector, N_Vector) {
   auto* ctx = static_cast<NewtonContext*>(user_data);
   const long n = N_VGetLength_Serial(u);
   ctx->residual_norms.push_back(inf_norm(N_VGetArrayPointer_Serial(fu), n));
-  if (stagnated(ctx->residual_norms, ctx->stagnation_iterations)) {
-    ctx->error = "no progress in " + std::to_string(ctx->stagnation_iterations) + " iterations";
-    ctx->stopped = true;
-    return -1;   // unrecoverable: KINSOL stops and the increment is retried or cut back
-  }
+  if (stagnated(ctx->residual_norms, ctx->stagnation_iterations))
+    return stop_solve(ctx, "no progress in " + std::to_string(ctx->stagnation_iterations) + " iterations");
   if (diverging(ctx->residual_norms, ctx->divergence_factor)) {
     char msg[120];
     std::snprintf(msg, sizeof msg, "diverging: ||R|| above %g times its start in two iterations",
                   ctx->divergence_factor);
-    ctx->error = msg;
-    ctx->stopped = true;
-    return -1;
+    return stop_solve(ctx, msg);
   }
   double rate = 0.0, needed = 0.0;
   if (crawling(ctx->residual_norms, ctx->crawl_window, ctx->target, ctx->iteration_budget, &rate, &needed)) {
     char msg[160];
     std::snprintf(msg, sizeof msg, "crawling: ||R|| falls by a factor %.3f per iteration, %.0f more "
                   "iterations to the tolerance", rate, needed);
-    ctx->error = msg;
-    ctx->stopped = true;
-    return -1;
+    return stop_solve(ctx, msg);
   }
   const Eigen::Map<const Eigen::VectorXd> z(N_VGetArrayPointer_Serial(u), n);
   if (ctx->energy_search_tolerance > 0.0) ctx->iterate = z;
