@@ -52,6 +52,7 @@ using namespace prestretch;
 int main(int argc, char** argv) {
   std::vector<std::string> levels;
   std::string pre = "an=0.41137,bi=0.1574,ba=0.35413,br=0.19412,tr=0.4252";
+  std::string from;   // --from: start from this design point's step states (run_protocol_from)
   bool verbose = false, free_ramp = true, reuse = false;
   bool ls5_from_ls3 = arm::ProtocolOptions{}.ls5_from_ls3;
   bool predictor = arm::ProtocolOptions{}.solver.tangent_predictor;
@@ -76,6 +77,7 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--prestretch" && i + 1 < argc) pre = argv[++i];
+    else if (a == "--from" && i + 1 < argc) from = argv[++i];
     else if (a == "--verbose") verbose = true;
     else if (a == "--pieces" && i + 1 < argc) pieces = std::atoi(argv[++i]);
     else if (a == "--held") free_ramp = false;
@@ -148,8 +150,21 @@ int main(int argc, char** argv) {
       if (search_only) po.free_ramp = po.release_in_moment_mode = false;
       arm::ArmModel coarse;
       if (sequenced) coarse = arm::build_arm(arm::ArmOptions{});
+      // --from: the neighbour's protocol first (not timed in the lines below), then this point's
+      // from its step states.
+      arm::StepStates neighbour;
+      if (!from.empty()) {
+        const arm::ProtocolSummary n = arm::run_protocol(model, arm::parse_prestretch(from), po, "", &neighbour);
+        int n_newton = 0;
+        for (const auto& st : n.steps) n_newton += st.newton_iterations;
+        std::printf("bench_arm %-6s neighbour %s: r %.4f  newton %d  protocol %.2f s  converged %s\n", level.c_str(),
+                    from.c_str(), n.r, n_newton, n.wall_seconds, n.converged ? "yes" : "NO");
+        if (!n.converged) return 1;
+      }
       const arm::ProtocolSummary s =
-          sequenced ? arm::run_protocol_sequenced(model, coarse, p, po) : arm::run_protocol(model, p, po);
+          sequenced ? arm::run_protocol_sequenced(model, coarse, p, po)
+          : from.empty() ? arm::run_protocol(model, p, po)
+                         : arm::run_protocol_from(model, p, neighbour, po);
       int newton = 0, solves = 0;
       double assembly = 0, factorization = 0, solve = 0;
       for (const auto& st : s.steps) {

@@ -159,3 +159,56 @@ TEST(ArmCoarseProtocol, EnergyLineSearchReachesTheSameEquilibriaInFewerIteration
               s1.newton_iterations, s2.newton_iterations, p1.newton_iterations, p2.newton_iterations,
               s1.theta_deg, p1.theta_deg, s2.hinge_moment_Nmm, p2.hinge_moment_Nmm);
 }
+
+// A design point started from a neighbouring point's step equilibria (run_protocol_from): the
+// paper's optimum from the point whose biceps pre-stretch is 0.05 higher. Each step then starts
+// near this point's equilibrium and converges from there, and the protocol reaches the
+// equilibria the path reaches, against run_protocol of the same point. Measured 2026-12-22: 69
+// Newton iterations against 431, the angles the same to 0.001°. About 60 s (label slow).
+TEST(ArmCoarseProtocol, StartsFromANeighbouringDesignPointReachTheEquilibriaOfThePath) {
+  const ArmModel model = build_arm(ArmOptions{});
+  Prestretch neighbour = kPaperOptimum;
+  neighbour["bi"] += 0.05;
+  StepStates neighbour_ends;
+  const ProtocolSummary n = run_protocol(model, neighbour, ProtocolOptions{}, "", &neighbour_ends);
+  ASSERT_TRUE(n.converged) << n.failed_step << ": " << n.message;
+  ASSERT_EQ(neighbour_ends.size(), 6u);
+  const ProtocolSummary path = run_protocol(model, kPaperOptimum);
+  ASSERT_TRUE(path.converged) << path.failed_step << ": " << path.message;
+  const ProtocolSummary warm = run_protocol_from(model, kPaperOptimum, neighbour_ends);
+  ASSERT_TRUE(warm.converged) << warm.failed_step << ": " << warm.message;
+  ASSERT_EQ(warm.steps.size(), 6u);
+  auto newton = [](const ProtocolSummary& s) {
+    int sum = 0;
+    for (const StepRecord& r : s.steps) sum += r.newton_iterations;
+    return sum;
+  };
+  for (int k : {0, 1, 2, 3, 5})
+    EXPECT_EQ(warm.steps[k].started_from, "the neighbouring design point's equilibrium") << warm.steps[k].name;
+  EXPECT_EQ(warm.steps[4].started_from, "LS-3");
+  EXPECT_GT(std::abs(n.theta_fl - path.theta_fl), 1.0);   // the neighbour is another point
+  EXPECT_NEAR(warm.theta_ls1, path.theta_ls1, 0.01);
+  EXPECT_NEAR(warm.elbow_moment_Nmm, path.elbow_moment_Nmm, 0.005 * path.elbow_moment_Nmm);
+  EXPECT_NEAR(warm.theta_ls3, path.theta_ls3, 0.01);
+  EXPECT_NEAR(warm.theta_ex, path.theta_ex, 0.01);
+  EXPECT_NEAR(warm.theta_fl, path.theta_fl, 0.01);
+  EXPECT_NEAR(warm.r, path.r, 1e-4);
+  EXPECT_LT(3 * newton(warm), newton(path));
+  std::printf("from the neighbour: %d Newton iterations, r %.4f; along the path: %d, r %.4f\n", newton(warm),
+              warm.r, newton(path), path.r);
+
+  // From its own step states every step starts in equilibrium, within the tolerance or, where the
+  // path accepted an increment at its best iterate, just above it (SolverOptions::stall_acceptance:
+  // 3 Newton iterations here, measured 2026-12-22).
+  const ProtocolSummary again = run_protocol_from(model, neighbour, neighbour_ends);
+  ASSERT_TRUE(again.converged) << again.failed_step << ": " << again.message;
+  EXPECT_LE(newton(again), 10);
+  EXPECT_NEAR(again.r, n.r, 1e-5);
+
+  // Step states that are not those of a converged protocol on this mesh: an error before any solve.
+  const StepStates five(neighbour_ends.begin(), neighbour_ends.begin() + 5);
+  EXPECT_THROW(run_protocol_from(model, kPaperOptimum, five), std::invalid_argument);
+  StepStates other = neighbour_ends;
+  other[2].state.displacement.resize(3, 10);
+  EXPECT_THROW(run_protocol_from(model, kPaperOptimum, other), std::invalid_argument);
+}

@@ -825,11 +825,15 @@ namespace {
 // and the running simulation's FE problem (its capsules).
 using StepStart = std::function<std::optional<ArmSimulation::Checkpoint>(
     int step, const ProtocolSummary& so_far, const ArmSimulation::Checkpoint& here, const fe::Problem& problem)>;
+// What a step started from a StepStart's state says it started from.
+constexpr const char* kCoarseStart = "the coarse mesh's equilibrium";
+constexpr const char* kNeighbourStart = "the neighbouring design point's equilibrium";
 
 ProtocolSummary run_protocol_once(const ArmModel& model, const Prestretch& prestretch,
                                   const ProtocolOptions& options, const std::string& vtu_directory,
                                   const StepStart& start_at = nullptr,
-                                  std::vector<ArmSimulation::Checkpoint>* ends = nullptr) {
+                                  std::vector<ArmSimulation::Checkpoint>* ends = nullptr,
+                                  const char* start_name = kCoarseStart) {
   const auto t0 = Clock::now();
   ArmSimulation sim(model, prestretch, options);   // validates before any solve
   ProtocolSummary out;
@@ -891,13 +895,13 @@ ProtocolSummary run_protocol_once(const ArmModel& model, const Prestretch& prest
     sim.set_options(confirm);
     StepRecord rec = step();
     sim.set_options(options);
-    rec.started_from = "the coarse mesh's equilibrium";
+    rec.started_from = start_name;
     if (rec.converged) return rec;
     sim.restore(previous);
     StepRecord along = step();
     add_work(along, rec);
     along.wall_seconds += rec.wall_seconds;
-    along.started_from = "its path (not converged from the coarse mesh's equilibrium: " + rec.message + ")";
+    along.started_from = std::string("its path (not converged from ") + start_name + ": " + rec.message + ")";
     return along;
   };
   if (!vtu_directory.empty()) sim.write_vtu(vtu_directory, 0);
@@ -948,9 +952,10 @@ ProtocolSummary run_protocol_once(const ArmModel& model, const Prestretch& prest
 // attempt reported.
 ProtocolSummary run_with_retries(const ArmModel& model, const Prestretch& prestretch,
                                  const ProtocolOptions& options, const std::string& vtu_directory,
-                                 const StepStart& start_at, std::vector<ArmSimulation::Checkpoint>* ends) {
+                                 const StepStart& start_at, std::vector<ArmSimulation::Checkpoint>* ends,
+                                 const char* start_name = kCoarseStart) {
   if (ends) ends->clear();
-  ProtocolSummary first = run_protocol_once(model, prestretch, options, vtu_directory, start_at, ends);
+  ProtocolSummary first = run_protocol_once(model, prestretch, options, vtu_directory, start_at, ends, start_name);
   if (first.converged) return first;
   // Retries from the start, each changing one thing against the first attempt, until one converges.
   std::vector<std::pair<std::string, ProtocolOptions>> retries;
@@ -979,7 +984,7 @@ ProtocolSummary run_with_retries(const ArmModel& model, const Prestretch& prestr
   double seconds = first.wall_seconds;
   for (const auto& [how, o] : retries) {
     if (ends) ends->clear();
-    last = run_protocol_once(model, prestretch, o, vtu_directory, start_at, ends);
+    last = run_protocol_once(model, prestretch, o, vtu_directory, start_at, ends, start_name);
     seconds += last.wall_seconds;
     last.first_attempt_failure = first_failure;
     last.retried = how;
@@ -1038,6 +1043,47 @@ ArmSimulation::Checkpoint sequenced_start(const ArmModel& from, const std::vecto
 ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch,
                              const ProtocolOptions& options, const std::string& vtu_directory) {
   return run_with_retries(model, prestretch, options, vtu_directory, nullptr, nullptr);
+}
+
+ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch,
+                             const ProtocolOptions& options, const std::string& vtu_directory,
+                             StepStates* ends) {
+  return run_with_retries(model, prestretch, options, vtu_directory, nullptr, ends);
+}
+
+ProtocolSummary run_protocol_from(const ArmModel& model, const Prestretch& prestretch,
+                                  const StepStates& neighbour, const ProtocolOptions& options,
+                                  const std::string& vtu_directory, StepStates* ends) {
+  validate_prestretch(model, prestretch, options);
+  constexpr std::size_t kSteps = 6;   // LS-1 … LS-6
+  if (neighbour.size() != kSteps)
+    throw std::invalid_argument("run_protocol_from: the neighbour has " + std::to_string(neighbour.size()) +
+                                " step states, not the 6 of a converged protocol");
+  for (const ArmSimulation::Checkpoint& c : neighbour)
+    if (!c.state.initialized || c.state.displacement.cols() != model.mesh.num_nodes() ||
+        c.state.loads.fibre.size() != model.mesh.region_names.size())
+      throw std::invalid_argument("run_protocol_from: the neighbour's step states are not of this mesh");
+  const StepStart start_at = [&](int step, const ProtocolSummary& so_far, const ArmSimulation::Checkpoint& here,
+                                 const fe::Problem&) -> std::optional<ArmSimulation::Checkpoint> {
+    if (step == 4) return std::nullopt;   // LS-5 has LS-3's loads and starts from LS-3's state
+    // The neighbour's equilibrium itself, not this point's previous state plus the neighbour's
+    // change over the step as mesh sequencing starts: that sum turns this point's forearm muscles
+    // by the neighbour's rotation about positions that differ by the two points' angles (3.6° at
+    // LS-3 for pre-stretches 0.03 apart, some 19 mm at the brachioradialis), and inverted elements
+    // in the first Newton iteration of LS-4 and LS-6 (bench_arm --from, docs/arm.md).
+    ArmSimulation::Checkpoint c = neighbour[step];
+    // A step sets only what it changes (LS-1 the pre-stretches, LS-4 and LS-6 the activations),
+    // so after LS-1 the start carries this point's pre-stretches, not the neighbour's.
+    if (here.state.initialized)
+      for (std::size_t r = 0; r < c.state.loads.fibre.size(); ++r)
+        c.state.loads.fibre[r].prestretch = here.state.loads.fibre.at(r).prestretch;
+    if (step >= 2) {   // this point's M_E, from its own LS-2
+      c.state.hinge_moment = so_far.elbow_moment_Nmm;
+      c.state.loads.hinge_moment = so_far.elbow_moment_Nmm;
+    }
+    return c;
+  };
+  return run_with_retries(model, prestretch, options, vtu_directory, start_at, ends, kNeighbourStart);
 }
 
 ProtocolSummary run_protocol_sequenced(const ArmModel& model, const ArmModel& coarse,

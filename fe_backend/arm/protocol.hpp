@@ -305,4 +305,26 @@ ProtocolSummary run_protocol_sequenced(const ArmModel& model, const ArmModel& co
                                        const Prestretch& prestretch, const ProtocolOptions& options = {},
                                        const std::string& vtu_directory = "");
 
+// The end states of LS-1 … LS-6 of a converged run (LS-5 included), by step index: what
+// run_protocol_from starts a nearby design point's steps from.
+using StepStates = std::vector<ArmSimulation::Checkpoint>;
+
+// run_protocol that also returns the step end states of the attempt it reports (empty where no
+// step converged).
+ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch,
+                             const ProtocolOptions& options, const std::string& vtu_directory,
+                             StepStates* ends);
+
+// A design point's protocol started from a nearby design point's equilibria on the same mesh:
+// each step (LS-5 apart, which starts from LS-3) by Newton from the neighbour's end of that step
+// under this point's own loads and M_E, the hinge held and then released as mesh sequencing does
+// (run_protocol_sequenced). A step that does not converge from there follows its path from this
+// point's previous step. Where both reach the same branch the result is that of run_protocol;
+// where the active muscles allow two equilibria it may be the other one (docs/arm.md "Starts from
+// a neighbouring design point"). `neighbour` holds the six step ends of run_protocol on `model`;
+// throws std::invalid_argument where it does not, and for bad pre-stretches, before any solve.
+ProtocolSummary run_protocol_from(const ArmModel& model, const Prestretch& prestretch,
+                                  const StepStates& neighbour, const ProtocolOptions& options = {},
+                                  const std::string& vtu_directory = "", StepStates* ends = nullptr);
+
 }  // namespace prestretch::arm
