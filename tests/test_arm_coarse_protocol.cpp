@@ -197,9 +197,9 @@ TEST(ArmCoarseProtocol, StartsFromANeighbouringDesignPointReachTheEquilibriaOfTh
   std::printf("from the neighbour: %d Newton iterations, r %.4f; along the path: %d, r %.4f\n", newton(warm),
               warm.r, newton(path), path.r);
 
-  // From its own step states every step starts in equilibrium, within the tolerance or, where the
-  // path accepted an increment at its best iterate, just above it (SolverOptions::stall_acceptance:
-  // 3 Newton iterations here, measured 2026-12-22).
+  // From its own step states every step starts in equilibrium. Only the release of LS-6's held
+  // hinge starts above the tolerance (0.068 N·mm in the moment equation against 0.02): 3 Newton
+  // iterations, measured 2026-12-22.
   const ProtocolSummary again = run_protocol_from(model, neighbour, neighbour_ends);
   ASSERT_TRUE(again.converged) << again.failed_step << ": " << again.message;
   EXPECT_LE(newton(again), 10);

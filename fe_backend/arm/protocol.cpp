@@ -1069,7 +1069,7 @@ ProtocolSummary run_protocol_from(const ArmModel& model, const Prestretch& prest
     // The neighbour's equilibrium itself, not this point's previous state plus the neighbour's
     // change over the step as mesh sequencing starts: that sum turns this point's forearm muscles
     // by the neighbour's rotation about positions that differ by the two points' angles (3.6° at
-    // LS-3 for pre-stretches 0.03 apart, some 19 mm at the brachioradialis), and inverted elements
+    // LS-3 for pre-stretches 0.03 apart, some 19 mm at 300 mm from the hinge), and inverted elements
     // in the first Newton iteration of LS-4 and LS-6 (bench_arm --from, docs/arm.md).
     ArmSimulation::Checkpoint c = neighbour[step];
     // A step sets only what it changes (LS-1 the pre-stretches, LS-4 and LS-6 the activations),

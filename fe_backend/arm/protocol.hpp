@@ -309,8 +309,8 @@ ProtocolSummary run_protocol_sequenced(const ArmModel& model, const ArmModel& co
 // run_protocol_from starts a nearby design point's steps from.
 using StepStates = std::vector<ArmSimulation::Checkpoint>;
 
-// run_protocol that also returns the step end states of the attempt it reports (empty where no
-// step converged).
+// run_protocol that also returns the step end states of the attempt it reports, one per step it
+// ran (a failed step's included).
 ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch,
                              const ProtocolOptions& options, const std::string& vtu_directory,
                              StepStates* ends);
@@ -321,8 +321,9 @@ ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch
 // (run_protocol_sequenced). A step that does not converge from there follows its path from this
 // point's previous step. Where both reach the same branch the result is that of run_protocol;
 // where the active muscles allow two equilibria it may be the other one (docs/arm.md "Starts from
-// a neighbouring design point"). `neighbour` holds the six step ends of run_protocol on `model`;
-// throws std::invalid_argument where it does not, and for bad pre-stretches, before any solve.
+// a neighbouring design point"). `neighbour` holds the six step ends of a converged run_protocol
+// on `model`; throws std::invalid_argument where it does not hold six states of this mesh, and
+// for bad pre-stretches, before any solve.
 ProtocolSummary run_protocol_from(const ArmModel& model, const Prestretch& prestretch,
                                   const StepStates& neighbour, const ProtocolOptions& options = {},
                                   const std::string& vtu_directory = "", StepStates* ends = nullptr);
