@@ -73,6 +73,7 @@ int main(int argc, char** argv) {
   int max_regularized = arm::ProtocolOptions{}.solver.max_regularized_pivots;
   double energy_ls = arm::ProtocolOptions{}.solver.energy_line_search;
   double stall_acceptance = arm::ProtocolOptions{}.solver.stall_acceptance;
+  double chord_below = arm::ProtocolOptions{}.solver.chord_below;
   int gravity_increments = arm::ProtocolOptions{}.gravity_increments;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -98,6 +99,7 @@ int main(int argc, char** argv) {
     else if (a == "--follow" && i + 1 < argc) follow_mm = std::atof(argv[++i]);
     else if (a == "--energy-ls" && i + 1 < argc) energy_ls = std::atof(argv[++i]);
     else if (a == "--stall-acceptance" && i + 1 < argc) stall_acceptance = std::atof(argv[++i]);
+    else if (a == "--chord" && i + 1 < argc) chord_below = std::atof(argv[++i]);
     else if (a == "--gravity-increments" && i + 1 < argc) gravity_increments = std::atoi(argv[++i]);
     else if (a == "--follow-past-elbow" && i + 1 < argc) follow_past_elbow_mm = std::atof(argv[++i]);
     else if (a == "--regularized-pivots" && i + 1 < argc) {
@@ -139,6 +141,7 @@ int main(int argc, char** argv) {
       if (regularize) po.solver.max_regularized_pivots = max_regularized;
       po.solver.energy_line_search = energy_ls;
       po.solver.stall_acceptance = stall_acceptance;
+      po.solver.chord_below = chord_below;
       po.gravity_increments = gravity_increments;
       po.volume_averaging = averaging;
       po.ls5_from_ls3 = ls5_from_ls3;
@@ -165,7 +168,7 @@ int main(int argc, char** argv) {
           sequenced ? arm::run_protocol_sequenced(model, coarse, p, po)
           : from.empty() ? arm::run_protocol(model, p, po)
                          : arm::run_protocol_from(model, p, neighbour, po);
-      int newton = 0, solves = 0;
+      int newton = 0, solves = 0, factorizations = 0;
       double assembly = 0, factorization = 0, solve = 0;
       for (const auto& st : s.steps) {
         newton += st.newton_iterations;
@@ -173,13 +176,14 @@ int main(int argc, char** argv) {
         assembly += st.assembly_seconds;
         factorization += st.factorization_seconds;
         solve += st.solve_seconds;
+        factorizations += st.factorizations;
       }
       rusage ru{};
       getrusage(RUSAGE_SELF, &ru);
       std::printf("%s", s.report().c_str());
       std::printf("bench_arm %-6s tets %7d  equations %7d  build %.2f s  protocol %.2f s  newton %d  "
-                  "FE solves %d  converged %s  peak RSS %.1f MB\n",
-                  level.c_str(), s.num_tets, s.num_equations, build_s, s.wall_seconds, newton, solves,
+                  "FE solves %d  factorizations %d  converged %s  peak RSS %.1f MB\n",
+                  level.c_str(), s.num_tets, s.num_equations, build_s, s.wall_seconds, newton, solves, factorizations,
                   s.converged ? "yes" : "NO", ru.ru_maxrss / 1024.0);
       // Where the time goes on this mesh (the coarse run of --sequenced apart); the rest of the
       // protocol time is contact search, penetration reports, insertion forces and the

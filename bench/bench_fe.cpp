@@ -21,6 +21,8 @@
 //                             (SolverOptions::pseudo_transient_decay)
 //   bench_fe --crawl N ...    the pseudo-transient crawl test's window
 //                             (SolverOptions::crawl_window; 0: off)
+//   bench_fe --chord F ...    chord steps below F times the tolerance
+//                             (SolverOptions::chord_below; 0: off)
 //   bench_fe --volumes nodal|patch ...  the volume averaging (Problem::volume_averaging; default
 //                             patch)
 //   bench_fe --forcing F ...  the inexact Newton forcing term's largest value
@@ -112,6 +114,7 @@ int main(int argc, char** argv) {
   int secant_attempt = SolverOptions{}.secant_attempt_iterations;
   double pt_decay = SolverOptions{}.pseudo_transient_decay;
   int crawl_window = SolverOptions{}.crawl_window;
+  double chord_below = SolverOptions{}.chord_below;
   double forcing_max = SolverOptions{}.forcing_max;
   int shifted_after = SolverOptions{}.shifted_after_indefinite;
   int assembly_threads = SolverOptions{}.assembly_threads;
@@ -166,6 +169,10 @@ int main(int argc, char** argv) {
       pt_decay = std::atof(argv[++i]);
       continue;
     }
+    if (std::string(argv[i]) == "--chord" && i + 1 < argc) {
+      chord_below = std::atof(argv[++i]);
+      continue;
+    }
     if (std::string(argv[i]) == "--crawl" && i + 1 < argc) {
       crawl_window = std::atoi(argv[++i]);
       continue;
@@ -185,7 +192,7 @@ int main(int argc, char** argv) {
     const double n = std::atof(argv[i]);
     if (!(n >= 100)) {
       std::fprintf(stderr, "bench_fe: '%s' is not a tet count (>= 100), --isotonic, --reuse, --no-predictor, --no-secant, --no-retry-from-last, --no-tables, "
-                   "--profile P, --secant-attempt N, --volumes V, --pt-decay D, --crawl N, --forcing F, --shifted-after N or --threads N\n",
+                   "--profile P, --secant-attempt N, --volumes V, --pt-decay D, --crawl N, --chord F, --forcing F, --shifted-after N or --threads N\n",
                    argv[i]);
       return 2;
     }
@@ -230,6 +237,7 @@ int main(int argc, char** argv) {
     options.secant_attempt_iterations = secant_attempt;
     options.pseudo_transient_decay = pt_decay;
     options.crawl_window = crawl_window;
+    options.chord_below = chord_below;
     options.forcing_max = forcing_max;
     options.shifted_after_indefinite = shifted_after;
     options.assembly_threads = assembly_threads;

@@ -865,6 +865,35 @@ TEST(FeSolver, ReusedFactorizationsReachTheSameEquilibrium) {
   EXPECT_LT((reused_state.displacement - fresh_state.displacement).cwiseAbs().maxCoeff(), 1e-8 * u_max);
 }
 
+TEST(FeSolver, ChordStepsReachTheSameEquilibriumWithFewerTangents) {
+  // The 10-increment bent bar with and without chord steps (SolverOptions::chord_below): where a
+  // Newton step has cut the residual tenfold to near the tolerance, the next one reuses its
+  // positive definite tangent and factor. The same equilibrium to 1e-8 of the largest
+  // displacement, fewer factorizations than Newton iterations, and each chord step one
+  // factorization fewer.
+  Problem p = bent_activated_bar();
+  SolverOptions options;
+  options.residual_tolerance = 1e-11;
+  options.growth_factor = 1.0;
+  State newton_state, chord_state;
+  const SolveSummary newton = solve(p, options, &newton_state);
+  options.chord_below = 1e6;
+  const SolveSummary chord = solve(p, options, &chord_state);
+  ASSERT_TRUE(newton.converged) << newton.report();
+  ASSERT_TRUE(chord.converged) << chord.report();
+  const StepSummary &n = newton.steps[0], &c = chord.steps[0];
+  EXPECT_EQ(n.chord_steps, 0);
+  EXPECT_GT(c.chord_steps, 0);
+  EXPECT_EQ(c.factorizations + c.chord_steps, c.newton_iterations);
+  EXPECT_EQ(n.factorizations, n.newton_iterations);
+  EXPECT_LT(c.factorizations, n.factorizations);
+  const double u_max = newton_state.displacement.cwiseAbs().maxCoeff();
+  EXPECT_LT((chord_state.displacement - newton_state.displacement).cwiseAbs().maxCoeff(), 1e-8 * u_max);
+  std::printf("Newton %d iterations, %d factorizations; with chord steps %d iterations, %d factorizations, "
+              "%d chord steps\n", n.newton_iterations, n.factorizations, c.newton_iterations, c.factorizations,
+              c.chord_steps);
+}
+
 // A coarse spindle held at both tendon ends, belly pre-stretched by 0.1 and then fully activated
 // in 10 increments: the activation makes most tangents indefinite (soft matrix under active
 // stress), so its Newton steps are MINRES solves with a shifted factor.

@@ -59,6 +59,7 @@ retry_from_last_equilibrium = false
 secant_attempt_iterations = 7
 energy_line_search = 0.5
 stall_acceptance = 3.0
+chord_below = 20.0
 )";
 
 std::string error_of(const std::string& text) {
@@ -105,6 +106,7 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   EXPECT_DOUBLE_EQ(f.options.divergence_factor, 50.0);
   EXPECT_DOUBLE_EQ(f.options.energy_line_search, 0.5);
   EXPECT_DOUBLE_EQ(f.options.stall_acceptance, 3.0);
+  EXPECT_DOUBLE_EQ(f.options.chord_below, 20.0);
   EXPECT_FALSE(f.options.tangent_predictor);
   EXPECT_TRUE(SolverOptions{}.tangent_predictor);
   EXPECT_FALSE(f.options.retry_from_last_equilibrium);
@@ -199,6 +201,9 @@ TEST(FeProblemFile, OtherBadInput) {
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "stall_acceptance = 3.0", "stall_acceptance = 0.5"))
                 .find("p.toml:46: [solver].stall_acceptance must be >= 1 (0: off)"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "chord_below = 20.0", "chord_below = -1.0"))
+                .find("p.toml:47: [solver].chord_below must be >= 0 (0: off)"),
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "assembly_threads = 2", "assembly_threads = -1"))
                 .find("[solver].assembly_threads must be >= 0"),

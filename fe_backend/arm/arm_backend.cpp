@@ -115,6 +115,10 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       if (!(factor == 0 || factor >= 1))
         throw std::invalid_argument("arm backend: stall_acceptance must be >= 1 (0: off)");
       o.protocol.solver.stall_acceptance = factor;
+    } else if (key == "chord") {
+      const double factor = number(key, value);
+      if (!(factor >= 0)) throw std::invalid_argument("arm backend: chord must be >= 0 (0: off)");
+      o.protocol.solver.chord_below = factor;
     } else if (key == "pt_decay") {
       o.protocol.solver.pseudo_transient_decay = number(key, value);
       if (!(o.protocol.solver.pseudo_transient_decay > 0 && o.protocol.solver.pseudo_transient_decay <= 1))
@@ -132,7 +136,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
     } else {
       throw std::invalid_argument("arm backend: unknown option '" + item +
                                   "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, follow_mm=, follow_past_elbow_mm=, pieces=, increments=, gravity_increments=, contact_k=, muscle_contact_k=, "
-                                  "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, energy_ls=, stall_acceptance=, pt_decay=, crawl=, volumes=nodal|patch, "
+                                  "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, energy_ls=, stall_acceptance=, chord=, pt_decay=, crawl=, volumes=nodal|patch, "
                                   "fibre-frame=mesh|unstretched, no-contact, no-bands, no-muscle-contact, slave-contact-tangent, regularized-pivots, uniform-shift, ls5-path, no-predictor, quadratic, retry-from-last, exact-sections)");
     }
   }

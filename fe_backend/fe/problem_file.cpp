@@ -370,7 +370,7 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
                      "max_turn_per_increment_deg",
                      "forcing_max", "shifted_after_indefinite", "regularize_pivots",
                      "max_regularized_pivots", "assembly_threads",
-                     "divergence_factor", "energy_line_search", "stall_acceptance"},
+                     "divergence_factor", "energy_line_search", "stall_acceptance", "chord_below"},
                  "[solver]");
     SolverOptions& o = out.options;
     if (t.get("residual_tolerance")) o.residual_tolerance = r.positive(t, "residual_tolerance", "[solver]");
@@ -427,6 +427,8 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
     o.stall_acceptance = r.number_or(t, "stall_acceptance", o.stall_acceptance, "[solver]");
     if (o.stall_acceptance < 0.0 || (o.stall_acceptance > 0.0 && o.stall_acceptance < 1.0))
       r.fail(t.get("stall_acceptance"), "[solver].stall_acceptance must be >= 1 (0: off)");
+    o.chord_below = r.number_or(t, "chord_below", o.chord_below, "[solver]");
+    if (!(o.chord_below >= 0.0)) r.fail(t.get("chord_below"), "[solver].chord_below must be >= 0 (0: off)");
     o.divergence_factor = r.number_or(t, "divergence_factor", o.divergence_factor, "[solver]");
     if (o.divergence_factor < 0.0 || (o.divergence_factor > 0.0 && o.divergence_factor <= 1.0))
       r.fail(t.get("divergence_factor"), "[solver].divergence_factor must be > 1 (0: off)");

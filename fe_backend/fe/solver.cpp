@@ -61,6 +61,12 @@ struct NewtonContext {
   Eigen::VectorXd cached_z, cached_R;
   bool cached_valid = false;
   int searched_steps = 0;
+  // Chord steps (SolverOptions::chord_below): whether the factor at hand is that of a positive
+  // definite tangent, and whether this iteration reuses it.
+  double chord_below = 0.0;
+  bool factor_positive_definite = false;
+  bool chord = false;
+  int chord_steps = 0;
   // The state with the smallest ||R||_inf this solve evaluated (SolverOptions::stall_acceptance).
   bool keep_best = false;
   double best_norm = 0.0;
@@ -151,6 +157,13 @@ int jacobian_function(N_Vector u, N_Vector fu, SUNMatrix, void* user_data, N_Vec
   }
   const Eigen::Map<const Eigen::VectorXd> z(N_VGetArrayPointer_Serial(u), n);
   if (ctx->energy_search_tolerance > 0.0) ctx->iterate = z;
+  const std::vector<double>& r = ctx->residual_norms;
+  ctx->chord = ctx->chord_below > 0.0 && ctx->pseudo_shift == 0.0 && ctx->factor_positive_definite &&
+               r.size() >= 2 && r.back() <= ctx->chord_below * ctx->target && r.back() <= 0.1 * r[r.size() - 2];
+  if (ctx->chord) {   // K and its factor stay those of the last tangent
+    ++ctx->chord_steps;
+    return 0;
+  }
   const auto t0 = Clock::now();
   const bool ok = ctx->assembler->tangent(z, ctx->loads, ctx->K);
   ctx->assembly_seconds += seconds_since(t0);
@@ -176,6 +189,7 @@ SUNLinearSolver_Type ls_type(SUNLinearSolver) { return SUNLINEARSOLVER_DIRECT; }
 SUNLinearSolver_ID ls_id(SUNLinearSolver) { return SUNLINEARSOLVER_CUSTOM; }
 int ls_setup(SUNLinearSolver S, SUNMatrix) {
   auto* ctx = static_cast<NewtonContext*>(S->content);
+  if (ctx->chord) return SUNLS_SUCCESS;
   CholmodSolver& linear = *ctx->linear;
   const double f0 = linear.factorization_seconds();
   const int n0 = linear.factorizations(), r0 = linear.reused_factors();
@@ -195,6 +209,8 @@ int ls_setup(SUNLinearSolver S, SUNMatrix) {
   ctx->factorizations += linear.factorizations() - n0;
   ctx->reused_factors += linear.reused_factors() - r0;
   if (linear.last_was_fallback()) ++ctx->fallbacks;
+  ctx->factor_positive_definite = ok && ctx->pseudo_shift == 0.0 && !linear.last_was_fallback() &&
+                                  linear.reused_factors() == r0;
   if (!ok) {
     ctx->error = linear.message();
     return SUNLS_PACKAGE_FAIL_REC;
@@ -350,6 +366,7 @@ class NewtonSolver {
     ctx_.theta_equation = assembler.theta_equation();
     ctx_.max_hinge_step = options.max_hinge_step;
     ctx_.energy_search_tolerance = options.energy_line_search;
+    ctx_.chord_below = options.chord_below;
     if (SUNContext_Create(nullptr, &sunctx_) != 0) throw std::runtime_error("SUNContext_Create");
     u_ = N_VNew_Serial(n_, sunctx_);
     uscale_ = N_VNew_Serial(n_, sunctx_);
@@ -420,6 +437,8 @@ class NewtonSolver {
     ctx_.error.clear();
     ctx_.stopped = false;
     ctx_.cached_valid = false;   // another load: a residual kept from the last solve is stale
+    ctx_.factor_positive_definite = false;   // a chord step reuses only this solve's tangents
+    ctx_.chord = false;
     ctx_.iterate.resize(0);
     ctx_.keep_best = options_.stall_acceptance > 0.0;
     ctx_.best_norm = std::numeric_limits<double>::infinity();
@@ -612,6 +631,7 @@ nlohmann::json StepSummary::to_json() const {
   j["damped_steps"] = damped_steps;
   j["limited_hinge_steps"] = limited_hinge_steps;
   j["energy_searched_steps"] = energy_searched_steps;
+  j["chord_steps"] = chord_steps;
   j["wall_seconds"] = wall_seconds;
   j["assembly_seconds"] = assembly_seconds;
   j["factorization_seconds"] = factorization_seconds;
@@ -719,6 +739,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
     const int nf0 = ctx.factorizations, fb0 = ctx.fallbacks, rf0 = ctx.reused_factors;
     const long mr0 = ctx.minres_iterations;
     const int ds0 = ctx.damped_steps, lh0 = ctx.limited_hinge_steps, es0 = ctx.searched_steps;
+    const int cs0 = ctx.chord_steps;
 
     // Start values (a mode switch starts from the current θ and moment) and targets.
     LoadValues start = state.loads;
@@ -955,6 +976,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
     out.damped_steps = ctx.damped_steps - ds0;
     out.limited_hinge_steps = ctx.limited_hinge_steps - lh0;
     out.energy_searched_steps = ctx.searched_steps - es0;
+    out.chord_steps = ctx.chord_steps - cs0;
     summary.steps.push_back(out);
     if (!out.converged) {
       summary.converged = false;

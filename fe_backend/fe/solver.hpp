@@ -95,6 +95,12 @@ struct SolverOptions {
   // search and the continuation that followed spent 20–30 iterations on the last 5–13 % of the
   // tolerance (docs/arm.md "Accepted at the stall"). Counted as StepSummary::stall_accepted.
   double stall_acceptance = 0.0;
+  // Chord steps: where a Newton step has cut ‖R‖∞ tenfold or more to at most this many times the
+  // tolerance, and the tangent it used was factored positive definite, the next step solves with
+  // that tangent and factor again instead of assembling and factoring a new one (0: off). Near
+  // the end of an increment the last step is small, so the stale tangent costs little accuracy
+  // and saves a tangent assembly and a factorization. Counted in StepSummary::chord_steps.
+  double chord_below = 0.0;
   // Give up on a Newton solve whose residual has been above this many times its starting value in
   // two iterations in a row (0: never). A full step of nearly incompressible tissue may raise
   // ‖R‖ once (see line_search); two raised far above the start mean the iterate has left the
@@ -195,6 +201,7 @@ struct StepSummary {
   int limited_hinge_steps = 0;         // Newton steps held to max_hinge_step
   int energy_searched_steps = 0;       // Newton steps scaled by the energy line search
   int stall_accepted = 0;              // increments ended at their best iterate (stall_acceptance)
+  int chord_steps = 0;                 // Newton steps taken with the tangent before (chord_below)
   double wall_seconds = 0.0;
   double assembly_seconds = 0.0, factorization_seconds = 0.0, solve_seconds = 0.0;
   double max_displacement = 0.0;       // mm, over all nodes at the end of the step
