@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <random>
 #include <thread>
 
@@ -841,54 +842,56 @@ TEST(FeSolver, CrawlingPseudoTransientIsCutBackEarly) {
   EXPECT_LT((state.displacement - reference.displacement).cwiseAbs().maxCoeff(), 1e-6 * u_max);
 }
 
-TEST(FeSolver, ReusedFactorizationsReachTheSameEquilibrium) {
-  // The 10-increment bent bar, solved with every tangent factored and with
-  // factors reused as MINRES preconditioners: the same equilibrium to 1e-8 of the largest
-  // displacement, fewer factorizations, and no more Newton iterations (the reused solves are
-  // converged linear solves, not approximations of the Newton step).
-  Problem p = bent_activated_bar();
+// The 10-increment bent bar solved to 1e-11 with the default solver and again with one option
+// changed: both runs, each required to converge, and how far apart their equilibria are
+// relative to the largest displacement.
+struct BentBarPair {
+  SolveSummary plain, changed;
+  double relative_difference = 0.0;
+};
+BentBarPair bent_bar_with_and_without(const std::function<void(SolverOptions&)>& change) {
+  const Problem p = bent_activated_bar();
   SolverOptions options;
   options.residual_tolerance = 1e-11;
   options.growth_factor = 1.0;
-  State fresh_state, reused_state;
-  const SolveSummary fresh = solve(p, options, &fresh_state);
-  options.reuse_factorization = true;
-  const SolveSummary reused = solve(p, options, &reused_state);
-  ASSERT_TRUE(fresh.converged) << fresh.report();
-  ASSERT_TRUE(reused.converged) << reused.report();
-  const StepSummary &f = fresh.steps[0], &r = reused.steps[0];
+  State plain_state, changed_state;
+  BentBarPair out;
+  out.plain = solve(p, options, &plain_state);
+  change(options);
+  out.changed = solve(p, options, &changed_state);
+  EXPECT_TRUE(out.plain.converged) << out.plain.report();
+  EXPECT_TRUE(out.changed.converged) << out.changed.report();
+  out.relative_difference = (changed_state.displacement - plain_state.displacement).cwiseAbs().maxCoeff() /
+                            plain_state.displacement.cwiseAbs().maxCoeff();
+  return out;
+}
+
+TEST(FeSolver, ReusedFactorizationsReachTheSameEquilibrium) {
+  // Every tangent factored, and factors reused as MINRES preconditioners: the same equilibrium to
+  // 1e-8 of the largest displacement, fewer factorizations, and no more Newton iterations (the
+  // reused solves are converged linear solves, not approximations of the Newton step).
+  const BentBarPair run = bent_bar_with_and_without([](SolverOptions& o) { o.reuse_factorization = true; });
+  const StepSummary &f = run.plain.steps.at(0), &r = run.changed.steps.at(0);
   EXPECT_EQ(f.reused_factors, 0);
   EXPECT_GT(r.reused_factors, 0);
   EXPECT_LT(r.factorizations, f.factorizations);
   EXPECT_LE(r.newton_iterations, f.newton_iterations);
-  const double u_max = fresh_state.displacement.cwiseAbs().maxCoeff();
-  EXPECT_LT((reused_state.displacement - fresh_state.displacement).cwiseAbs().maxCoeff(), 1e-8 * u_max);
+  EXPECT_LT(run.relative_difference, 1e-8);
 }
 
 TEST(FeSolver, ChordStepsReachTheSameEquilibriumWithFewerTangents) {
-  // The 10-increment bent bar with and without chord steps (SolverOptions::chord_below): where a
-  // Newton step has cut the residual tenfold to near the tolerance, the next one reuses its
-  // positive definite tangent and factor. The same equilibrium to 1e-8 of the largest
-  // displacement, fewer factorizations than Newton iterations, and each chord step one
+  // With chord steps (SolverOptions::chord_below): where a Newton step has cut the residual
+  // tenfold to near the tolerance, the next one reuses its positive definite tangent and factor.
+  // The same equilibrium to 1e-8 of the largest displacement, and each chord step one
   // factorization fewer.
-  Problem p = bent_activated_bar();
-  SolverOptions options;
-  options.residual_tolerance = 1e-11;
-  options.growth_factor = 1.0;
-  State newton_state, chord_state;
-  const SolveSummary newton = solve(p, options, &newton_state);
-  options.chord_below = 1e6;
-  const SolveSummary chord = solve(p, options, &chord_state);
-  ASSERT_TRUE(newton.converged) << newton.report();
-  ASSERT_TRUE(chord.converged) << chord.report();
-  const StepSummary &n = newton.steps[0], &c = chord.steps[0];
+  const BentBarPair run = bent_bar_with_and_without([](SolverOptions& o) { o.chord_below = 1e6; });
+  const StepSummary &n = run.plain.steps.at(0), &c = run.changed.steps.at(0);
   EXPECT_EQ(n.chord_steps, 0);
   EXPECT_GT(c.chord_steps, 0);
   EXPECT_EQ(c.factorizations + c.chord_steps, c.newton_iterations);
   EXPECT_EQ(n.factorizations, n.newton_iterations);
   EXPECT_LT(c.factorizations, n.factorizations);
-  const double u_max = newton_state.displacement.cwiseAbs().maxCoeff();
-  EXPECT_LT((chord_state.displacement - newton_state.displacement).cwiseAbs().maxCoeff(), 1e-8 * u_max);
+  EXPECT_LT(run.relative_difference, 1e-8);
   std::printf("Newton %d iterations, %d factorizations; with chord steps %d iterations, %d factorizations, "
               "%d chord steps\n", n.newton_iterations, n.factorizations, c.newton_iterations, c.factorizations,
               c.chord_steps);
