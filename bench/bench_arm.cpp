@@ -158,20 +158,18 @@ int main(int argc, char** argv) {
       arm::StepStates neighbour;
       if (!from.empty()) {
         const arm::ProtocolSummary n = arm::run_protocol(model, arm::parse_prestretch(from), po, "", &neighbour);
-        int n_newton = 0;
-        for (const auto& st : n.steps) n_newton += st.newton_iterations;
         std::printf("bench_arm %-6s neighbour %s: r %.4f  newton %d  protocol %.2f s  converged %s\n", level.c_str(),
-                    from.c_str(), n.r, n_newton, n.wall_seconds, n.converged ? "yes" : "NO");
+                    from.c_str(), n.r, n.newton_iterations(), n.wall_seconds, n.converged ? "yes" : "NO");
         if (!n.converged) return 1;
       }
       const arm::ProtocolSummary s =
           sequenced ? arm::run_protocol_sequenced(model, coarse, p, po)
           : from.empty() ? arm::run_protocol(model, p, po)
                          : arm::run_protocol_from(model, p, neighbour, po);
-      int newton = 0, solves = 0, factorizations = 0;
+      const int newton = s.newton_iterations();
+      int solves = 0, factorizations = 0;
       double assembly = 0, factorization = 0, solve = 0;
       for (const auto& st : s.steps) {
-        newton += st.newton_iterations;
         solves += st.angle_solves;
         assembly += st.assembly_seconds;
         factorization += st.factorization_seconds;

@@ -178,11 +178,6 @@ TEST(ArmCoarseProtocol, StartsFromANeighbouringDesignPointReachTheEquilibriaOfTh
   const ProtocolSummary warm = run_protocol_from(model, kPaperOptimum, neighbour_ends);
   ASSERT_TRUE(warm.converged) << warm.failed_step << ": " << warm.message;
   ASSERT_EQ(warm.steps.size(), 6u);
-  auto newton = [](const ProtocolSummary& s) {
-    int sum = 0;
-    for (const StepRecord& r : s.steps) sum += r.newton_iterations;
-    return sum;
-  };
   for (int k : {0, 1, 2, 3, 5})
     EXPECT_EQ(warm.steps[k].started_from, "the neighbouring design point's equilibrium") << warm.steps[k].name;
   EXPECT_EQ(warm.steps[4].started_from, "LS-3");
@@ -193,16 +188,16 @@ TEST(ArmCoarseProtocol, StartsFromANeighbouringDesignPointReachTheEquilibriaOfTh
   EXPECT_NEAR(warm.theta_ex, path.theta_ex, 0.01);
   EXPECT_NEAR(warm.theta_fl, path.theta_fl, 0.01);
   EXPECT_NEAR(warm.r, path.r, 1e-4);
-  EXPECT_LT(3 * newton(warm), newton(path));
-  std::printf("from the neighbour: %d Newton iterations, r %.4f; along the path: %d, r %.4f\n", newton(warm),
-              warm.r, newton(path), path.r);
+  EXPECT_LT(3 * warm.newton_iterations(), path.newton_iterations());
+  std::printf("from the neighbour: %d Newton iterations, r %.4f; along the path: %d, r %.4f\n", warm.newton_iterations(),
+              warm.r, path.newton_iterations(), path.r);
 
   // From its own step states every step starts in equilibrium. Only the release of LS-6's held
   // hinge starts above the tolerance (0.068 N·mm in the moment equation against 0.02): 3 Newton
   // iterations, measured 2026-12-22.
   const ProtocolSummary again = run_protocol_from(model, neighbour, neighbour_ends);
   ASSERT_TRUE(again.converged) << again.failed_step << ": " << again.message;
-  EXPECT_LE(newton(again), 10);
+  EXPECT_LE(again.newton_iterations(), 10);
   EXPECT_NEAR(again.r, n.r, 1e-5);
 
   // Step states that are not those of a converged protocol on this mesh: an error before any solve.

@@ -17,11 +17,6 @@
 using namespace prestretch;
 
 namespace {
-int newton_iterations(const arm::ProtocolSummary& s) {
-  int sum = 0;
-  for (const arm::StepRecord& r : s.steps) sum += r.newton_iterations;
-  return sum;
-}
 // One letter per step: N from the neighbour's equilibrium, P along its path after a failed start,
 // 3 for LS-5 from LS-3, - along its path.
 std::string starts(const arm::ProtocolSummary& s) {
@@ -67,11 +62,11 @@ int main(int argc, char** argv) {
                                                       : arm::run_protocol_from(model, p, previous, {}, "", &ends);
       sum_warm += s.wall_seconds;
       std::printf("%.3f  %.4f  %7.2f  %7.2f  %5d  %5.1f  %s", p[muscle], s.r, s.theta_ex, s.theta_fl,
-                  newton_iterations(s), s.wall_seconds, starts(s).c_str());
+                  s.newton_iterations(), s.wall_seconds, starts(s).c_str());
       if (cold) {
         const arm::ProtocolSummary c = k == 0 ? s : arm::run_protocol(model, p);
         sum_cold += c.wall_seconds;
-        std::printf("   %.4f  %5d  %5.1f", c.r, newton_iterations(c), c.wall_seconds);
+        std::printf("   %.4f  %5d  %5.1f", c.r, c.newton_iterations(), c.wall_seconds);
       }
       std::printf("%s\n", s.converged ? "" : ("   NOT converged: " + s.failed_step + ": " + s.message).c_str());
       std::fflush(stdout);

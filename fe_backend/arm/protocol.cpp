@@ -181,6 +181,12 @@ nlohmann::json ProtocolSummary::to_json() const {
   return j;
 }
 
+int ProtocolSummary::newton_iterations() const {
+  int sum = 0;
+  for (const StepRecord& s : steps) sum += s.newton_iterations;
+  return sum;
+}
+
 std::string ProtocolSummary::report() const {
   std::ostringstream os;
   char line[320];
@@ -1041,11 +1047,6 @@ ArmSimulation::Checkpoint sequenced_start(const ArmModel& from, const std::vecto
 }  // namespace
 
 ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch,
-                             const ProtocolOptions& options, const std::string& vtu_directory) {
-  return run_with_retries(model, prestretch, options, vtu_directory, nullptr, nullptr);
-}
-
-ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch,
                              const ProtocolOptions& options, const std::string& vtu_directory,
                              StepStates* ends) {
   return run_with_retries(model, prestretch, options, vtu_directory, nullptr, ends);
@@ -1117,7 +1118,7 @@ ProtocolSummary run_protocol_sequenced(const ArmModel& model, const ArmModel& co
   out.coarse.r = on_coarse.r;
   out.coarse.theta_ex = on_coarse.theta_ex;
   out.coarse.theta_fl = on_coarse.theta_fl;
-  for (const StepRecord& s : on_coarse.steps) out.coarse.newton_iterations += s.newton_iterations;
+  out.coarse.newton_iterations = on_coarse.newton_iterations();
   out.coarse.wall_seconds = on_coarse.wall_seconds;
   out.coarse.message = on_coarse.converged ? "" : on_coarse.failed_step + ": " + on_coarse.message;
   out.wall_seconds += on_coarse.wall_seconds;

@@ -216,6 +216,7 @@ struct ProtocolSummary {
   Sequencing coarse;
   nlohmann::json to_json() const;          // the `arm run` result keys
   std::string report() const;              // a table for the terminal
+  int newton_iterations() const;           // over all steps, failed attempts included
   // theta_*, M_E, flexion, extension, rom, r, F_<key>_ls4, F_<key>_ls6.
   fe_backend::NamedValues responses() const;
 };
@@ -287,11 +288,17 @@ class ArmSimulation {
   Impl* impl_ = nullptr;
 };
 
+// The end states of LS-1 … LS-6 of a converged run (LS-5 included), by step index: what
+// run_protocol_from starts a nearby design point's steps from.
+using StepStates = std::vector<ArmSimulation::Checkpoint>;
+
 // LS-1 … LS-7. Never throws for a non-converging step (reported failed, with the step and reason);
 // throws std::invalid_argument for bad pre-stretches before any solve. With a non-empty
-// vtu_directory it writes a VTU series (one file per load step).
+// vtu_directory it writes a VTU series (one file per load step). With `ends` it also returns the
+// step end states of the attempt it reports, one per step it ran (a failed step's included).
 ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch,
-                             const ProtocolOptions& options = {}, const std::string& vtu_directory = "");
+                             const ProtocolOptions& options = {}, const std::string& vtu_directory = "",
+                             StepStates* ends = nullptr);
 
 // Mesh sequencing (the grid sequencing of PETSc's SNES): LS-1 … LS-6 along the load path on
 // `coarse`, then each step on `model` by Newton from the coarse mesh's equilibrium at the end of
@@ -304,16 +311,6 @@ ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch
 ProtocolSummary run_protocol_sequenced(const ArmModel& model, const ArmModel& coarse,
                                        const Prestretch& prestretch, const ProtocolOptions& options = {},
                                        const std::string& vtu_directory = "");
-
-// The end states of LS-1 … LS-6 of a converged run (LS-5 included), by step index: what
-// run_protocol_from starts a nearby design point's steps from.
-using StepStates = std::vector<ArmSimulation::Checkpoint>;
-
-// run_protocol that also returns the step end states of the attempt it reports, one per step it
-// ran (a failed step's included).
-ProtocolSummary run_protocol(const ArmModel& model, const Prestretch& prestretch,
-                             const ProtocolOptions& options, const std::string& vtu_directory,
-                             StepStates* ends);
 
 // A design point's protocol started from a nearby design point's equilibria on the same mesh:
 // each step (LS-5 apart, which starts from LS-3) by Newton from the neighbour's end of that step
