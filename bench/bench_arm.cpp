@@ -2,7 +2,8 @@
 //           [--max-hinge-step DEG] [--max-turn DEG] [--pt-decay D] [--crawl N] [--volumes nodal|patch] [--ls5-path]
 //           [--no-predictor] [--quadratic] [--no-tables] [--pt-sticky] [--no-line-search-retry] [--search]
 //           [--sequenced] [--exact-sections] [--follow MM] [--energy-ls ETA]
-//           [--gravity-increments N] [--follow-past-elbow MM] [--stall-acceptance F] [--verbose]
+//           [--gravity-increments N] [--follow-past-elbow MM] [--stall-acceptance F]
+//           [--moment-lever MM] [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
 // an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
 // solves, peak RSS, and the time per Newton iteration split into assembly, factorization and
@@ -21,6 +22,8 @@
 // (ProtocolOptions::gravity_increments; 4 as before 2026-12-21's change). --follow-past-elbow MM:
 // ProtocolOptions::follow_past_elbow_mm (0: off, as before the evening of 2026-12-21).
 // --stall-acceptance F: SolverOptions::stall_acceptance (0: off, as before 2026-12-21's last change).
+// --moment-lever MM: SolverOptions::moment_lever (1: the moment's N·mm weighed as N, as before
+// 2026-12-22).
 // --volumes nodal|patch: the volume averaging (ProtocolOptions::volume_averaging). --ls5-path:
 // LS-5 along its path from LS-4, not from LS-3's state (ProtocolOptions::ls5_from_ls3).
 // --no-predictor: no tangent predictor for the first increment of a step that changes no
@@ -74,6 +77,7 @@ int main(int argc, char** argv) {
   double energy_ls = arm::ProtocolOptions{}.solver.energy_line_search;
   double stall_acceptance = arm::ProtocolOptions{}.solver.stall_acceptance;
   double chord_below = arm::ProtocolOptions{}.solver.chord_below;
+  double moment_lever = arm::ProtocolOptions{}.solver.moment_lever;
   int gravity_increments = arm::ProtocolOptions{}.gravity_increments;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -100,6 +104,7 @@ int main(int argc, char** argv) {
     else if (a == "--energy-ls" && i + 1 < argc) energy_ls = std::atof(argv[++i]);
     else if (a == "--stall-acceptance" && i + 1 < argc) stall_acceptance = std::atof(argv[++i]);
     else if (a == "--chord" && i + 1 < argc) chord_below = std::atof(argv[++i]);
+    else if (a == "--moment-lever" && i + 1 < argc) moment_lever = std::atof(argv[++i]);
     else if (a == "--gravity-increments" && i + 1 < argc) gravity_increments = std::atoi(argv[++i]);
     else if (a == "--follow-past-elbow" && i + 1 < argc) follow_past_elbow_mm = std::atof(argv[++i]);
     else if (a == "--regularized-pivots" && i + 1 < argc) {
@@ -142,6 +147,7 @@ int main(int argc, char** argv) {
       po.solver.energy_line_search = energy_ls;
       po.solver.stall_acceptance = stall_acceptance;
       po.solver.chord_below = chord_below;
+      po.solver.moment_lever = moment_lever;
       po.gravity_increments = gravity_increments;
       po.volume_averaging = averaging;
       po.ls5_from_ls3 = ls5_from_ls3;

@@ -28,7 +28,7 @@ TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
           "medium,rtol=1e-7,atol=0.05,pieces=4,increments=6,contact_k=250,no-bands,no-muscle-contact,"
           "max_hinge_step_deg=3,max_turn_deg=0,contact_smoothing=0.1,pt_decay=0.7,crawl=7,volumes=patch,ls5-path,no-predictor,"
           "muscle_contact_k=150,slave-contact-tangent,regularized-pivots,follow_mm=45,energy_ls=0.5,gravity_increments=12,"
-          "follow_past_elbow_mm=30,stall_acceptance=3");
+          "follow_past_elbow_mm=30,stall_acceptance=3,moment_lever=5");
   EXPECT_EQ(o.level, MeshLevel::medium);
   EXPECT_DOUBLE_EQ(o.protocol.solver.residual_tolerance, 1e-7);
   EXPECT_DOUBLE_EQ(o.protocol.solver.absolute_residual_tolerance, 0.05);
@@ -57,6 +57,7 @@ TEST(ArmBackendOptions, EveryKeyReachesTheProtocol) {
   EXPECT_DOUBLE_EQ(o.protocol.solver.energy_line_search, 0.5);
   EXPECT_EQ(o.protocol.gravity_increments, 12);
   EXPECT_DOUBLE_EQ(o.protocol.solver.stall_acceptance, 3.0);
+  EXPECT_DOUBLE_EQ(o.protocol.solver.moment_lever, 5.0);
   EXPECT_FALSE(o.protocol.bands);
   EXPECT_FALSE(o.protocol.muscle_contact);
   EXPECT_TRUE(o.protocol.contact);
@@ -91,6 +92,8 @@ TEST(ArmBackendOptions, DefaultsAreTheProtocolDefaults) {
   EXPECT_EQ(o.protocol.gravity_increments, 8);   // LS-3's first increments, since 2026-12-21
   EXPECT_DOUBLE_EQ(o.protocol.solver.stall_acceptance, 2.0);   // since the night of 2026-12-21
   EXPECT_EQ(parse_arm_backend_options("stall_acceptance=0").protocol.solver.stall_acceptance, 0.0);
+  EXPECT_DOUBLE_EQ(o.protocol.solver.moment_lever, 10.0);   // since 2026-12-22 (FE core: 1)
+  EXPECT_DOUBLE_EQ(prestretch::fe::SolverOptions{}.moment_lever, 1.0);
   EXPECT_EQ(arm_model_revision("coarse"),
             "arm model revision 2: fibre-frame=unstretched (was mesh), contact_k=400 (was 200)");
   EXPECT_EQ(arm_model_revision("fibre-frame=mesh,medium"), "arm model revision 2: contact_k=400 (was 200)");
@@ -109,6 +112,7 @@ TEST(ArmBackendOptions, BadItemsAreNamed) {
   EXPECT_NE(error_of("follow_past_elbow_mm=-1").find("follow_past_elbow_mm must be >= 0"), std::string::npos);
   EXPECT_NE(error_of("energy_ls=-0.1").find("energy_ls must be >= 0"), std::string::npos);
   EXPECT_NE(error_of("stall_acceptance=0.5").find("stall_acceptance must be >= 1 (0: off)"), std::string::npos);
+  EXPECT_NE(error_of("moment_lever=0").find("moment_lever must be > 0 (mm)"), std::string::npos);
   EXPECT_NE(error_of("gravity_increments=0").find("gravity_increments must be >= 1"), std::string::npos);
   EXPECT_NE(error_of("crawl=2.5").find("crawl must be a whole number >= 0"), std::string::npos);
   EXPECT_NE(error_of("volumes=hex").find("volumes must be nodal or patch, not 'hex'"), std::string::npos);

@@ -608,6 +608,66 @@ TEST(FeSolver, HingeMomentBalancesSupportReactions) {
   EXPECT_LT(std::abs(state.hinge_angle), 0.1);
 }
 
+namespace {
+
+// The residual at a solve's end state: the largest nodal force (N) and the hinge's moment (N·mm).
+std::pair<double, double> end_residuals(const Problem& p, const State& state) {
+  const Assembler as(p);
+  Eigen::VectorXd R;
+  EXPECT_TRUE(as.residual(as.unknowns(state.displacement, state.hinge_angle), state.loads, R));
+  const double moment = std::abs(R[as.theta_equation()]);
+  R[as.theta_equation()] = 0.0;
+  return {R.cwiseAbs().maxCoeff(), moment};
+}
+
+}  // namespace
+
+// SolverOptions::moment_lever: the hinge's moment residual counts as its force at the lever arm.
+// Newton then stops where the forces are within the tolerance and the moment within the tolerance
+// times the lever, iterations before the plain test (the steps are the same), at an angle within
+// that moment over the hinge's condensed stiffness of the tight equilibrium.
+TEST(FeSolver, MomentLeverWeighsTheHingeEquationAsAForce) {
+  Problem p = bar_on_a_lever();
+  LoadStep turn;
+  turn.hinge_moment = 300.0;   // N·mm
+  turn.increments = 2;
+  p.steps = {turn};
+  SolverOptions tight;
+  tight.residual_tolerance = 0.0;
+  tight.absolute_residual_tolerance = 1e-10;
+  State reference;
+  ASSERT_TRUE(solve(p, tight, &reference).converged);
+  // The condensed stiffness dM/dθ from a second equilibrium 1 % further.
+  Problem more = p;
+  more.steps[0].hinge_moment = 303.0;
+  State further;
+  ASSERT_TRUE(solve(more, tight, &further).converged);
+  const double stiffness = 3.0 / (further.hinge_angle - reference.hinge_angle);   // N·mm/rad
+  ASSERT_GT(stiffness, 0.0);
+
+  const double tolerance = 1e-3, lever = 15.0;   // N, mm (the bar's lever arm)
+  SolverOptions plain = tight;
+  plain.absolute_residual_tolerance = tolerance;
+  SolverOptions levered = plain;
+  levered.moment_lever = lever;
+  State a, b;
+  const SolveSummary sa = solve(p, plain, &a), sb = solve(p, levered, &b);
+  ASSERT_TRUE(sa.converged) << sa.report();
+  ASSERT_TRUE(sb.converged) << sb.report();
+  const auto [force_a, moment_a] = end_residuals(p, a);
+  const auto [force_b, moment_b] = end_residuals(p, b);
+  EXPECT_LE(force_a, tolerance);
+  EXPECT_LE(moment_a, tolerance);
+  EXPECT_LE(force_b, tolerance);
+  EXPECT_LE(moment_b, lever * tolerance);
+  EXPECT_GT(moment_b, tolerance);   // where the plain test went on
+  EXPECT_LT(sb.steps[0].newton_iterations, sa.steps[0].newton_iterations);
+  EXPECT_LE(std::abs(b.hinge_angle - reference.hinge_angle), lever * tolerance / stiffness);
+
+  levered.moment_lever = 0.0;
+  EXPECT_THROW(solve(p, levered), std::invalid_argument);
+}
+
 // The bar on the hinge above, with the nodes within 25 mm of the insertion in following frames:
 // the same equilibrium (a change of variables), here to 1e-8 mm, in moment mode and after a
 // switch to angle mode.

@@ -60,6 +60,7 @@ secant_attempt_iterations = 7
 energy_line_search = 0.5
 stall_acceptance = 3.0
 chord_below = 20.0
+moment_lever = 12.5
 )";
 
 std::string error_of(const std::string& text) {
@@ -107,6 +108,7 @@ TEST(FeProblemFile, ValidFileDescribesAndSolves) {
   EXPECT_DOUBLE_EQ(f.options.energy_line_search, 0.5);
   EXPECT_DOUBLE_EQ(f.options.stall_acceptance, 3.0);
   EXPECT_DOUBLE_EQ(f.options.chord_below, 20.0);
+  EXPECT_DOUBLE_EQ(f.options.moment_lever, 12.5);
   EXPECT_FALSE(f.options.tangent_predictor);
   EXPECT_TRUE(SolverOptions{}.tangent_predictor);
   EXPECT_FALSE(f.options.retry_from_last_equilibrium);
@@ -204,6 +206,9 @@ TEST(FeProblemFile, OtherBadInput) {
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "chord_below = 20.0", "chord_below = -1.0"))
                 .find("p.toml:47: [solver].chord_below must be >= 0 (0: off)"),
+            std::string::npos);
+  EXPECT_NE(error_of(replace(kValid, "moment_lever = 12.5", "moment_lever = 0.0"))
+                .find("p.toml:48: [solver].moment_lever must be positive (got 0)"),
             std::string::npos);
   EXPECT_NE(error_of(replace(kValid, "assembly_threads = 2", "assembly_threads = -1"))
                 .find("[solver].assembly_threads must be >= 0"),

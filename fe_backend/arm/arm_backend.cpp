@@ -69,6 +69,10 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       o.protocol.solver.absolute_residual_tolerance = number(key, value);
       if (!(o.protocol.solver.absolute_residual_tolerance > 0))
         throw std::invalid_argument("arm backend: atol must be > 0 (N)");
+    } else if (key == "moment_lever") {
+      o.protocol.solver.moment_lever = number(key, value);
+      if (!(o.protocol.solver.moment_lever > 0))
+        throw std::invalid_argument("arm backend: moment_lever must be > 0 (mm)");
     } else if (key == "follow_mm") {
       o.protocol.follow_length_mm = number(key, value);
       if (!(o.protocol.follow_length_mm >= 0))
@@ -135,7 +139,7 @@ ArmBackendOptions parse_arm_backend_options(std::string_view text) {
       o.protocol.solver.crawl_window = static_cast<int>(window);
     } else {
       throw std::invalid_argument("arm backend: unknown option '" + item +
-                                  "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, follow_mm=, follow_past_elbow_mm=, pieces=, increments=, gravity_increments=, contact_k=, muscle_contact_k=, "
+                                  "' (coarse|medium|fine, mesh=FILE, rtol=, atol=, moment_lever=, follow_mm=, follow_past_elbow_mm=, pieces=, increments=, gravity_increments=, contact_k=, muscle_contact_k=, "
                                   "contact_smoothing=, max_hinge_step_deg=, max_turn_deg=, energy_ls=, stall_acceptance=, chord=, pt_decay=, crawl=, volumes=nodal|patch, "
                                   "fibre-frame=mesh|unstretched, no-contact, no-bands, no-muscle-contact, slave-contact-tangent, regularized-pivots, uniform-shift, ls5-path, no-predictor, quadratic, retry-from-last, exact-sections)");
     }

@@ -370,7 +370,8 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
                      "max_turn_per_increment_deg",
                      "forcing_max", "shifted_after_indefinite", "regularize_pivots",
                      "max_regularized_pivots", "assembly_threads",
-                     "divergence_factor", "energy_line_search", "stall_acceptance", "chord_below"},
+                     "divergence_factor", "energy_line_search", "stall_acceptance", "chord_below",
+                     "moment_lever"},
                  "[solver]");
     SolverOptions& o = out.options;
     if (t.get("residual_tolerance")) o.residual_tolerance = r.positive(t, "residual_tolerance", "[solver]");
@@ -378,6 +379,7 @@ ProblemFile parse_problem(const std::string& text, const std::filesystem::path& 
       o.absolute_residual_tolerance = r.positive(t, "absolute_residual_tolerance", "[solver]");
     o.max_newton_iterations = r.integer(t, "max_newton_iterations", o.max_newton_iterations, "[solver]");
     if (o.max_newton_iterations < 1) r.fail(t.get("max_newton_iterations"), "[solver].max_newton_iterations must be >= 1");
+    if (t.get("moment_lever")) o.moment_lever = r.positive(t, "moment_lever", "[solver]");
     if (t.get("min_increment")) o.min_increment = r.positive(t, "min_increment", "[solver]");
     if (t.get("max_increment")) o.max_increment = r.positive(t, "max_increment", "[solver]");
     if (t.get("growth_factor")) o.growth_factor = r.positive(t, "growth_factor", "[solver]");

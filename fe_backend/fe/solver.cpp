@@ -51,6 +51,7 @@ struct NewtonContext {
   double pseudo_shift = 0.0;            // δ0 of a pseudo-transient solve; 0: Newton
   double pseudo_decay = 1.0;            // SolverOptions::pseudo_transient_decay
   int theta_equation = -1;              // the hinge angle's equation, -1 without a hinge
+  double moment_lever = 1.0;            // mm (SolverOptions::moment_lever)
   double max_hinge_step = 0.0;          // rad, 0: off (SolverOptions::max_hinge_step)
   int limited_hinge_steps = 0;
   // Energy line search (SolverOptions::energy_line_search): the iterate the step starts from,
@@ -82,16 +83,22 @@ bool stagnated(const std::vector<double>& norms, int window) {
   return best_since > 0.9 * best_before;
 }
 
-double inf_norm(const double* v, long n) {
+// ‖R‖∞ with the hinge's moment equation (N·mm) counted as its force at SolverOptions::
+// moment_lever (N), the norm of every stopping test.
+double residual_norm(const NewtonContext& ctx, const double* R, long n) {
   double m = 0.0;
-  for (long i = 0; i < n; ++i) m = std::max(m, std::abs(v[i]));
+  for (long i = 0; i < n; ++i)
+    m = std::max(m, i == ctx.theta_equation ? std::abs(R[i]) / ctx.moment_lever : std::abs(R[i]));
   return m;
+}
+double residual_norm(const NewtonContext& ctx, const Eigen::VectorXd& R) {
+  return residual_norm(ctx, R.data(), R.size());
 }
 
 // Every state KINSOL evaluates is a candidate for SolverOptions::stall_acceptance.
 void keep_if_best(NewtonContext& ctx, const Eigen::Ref<const Eigen::VectorXd>& z, const Eigen::VectorXd& R) {
   if (!ctx.keep_best) return;
-  const double r = R.size() ? R.cwiseAbs().maxCoeff() : 0.0;
+  const double r = R.size() ? residual_norm(ctx, R) : 0.0;
   if (!(r < ctx.best_norm)) return;
   ctx.best_norm = r;
   ctx.best_iterate = z;
@@ -139,7 +146,7 @@ int stop_solve(NewtonContext* ctx, std::string reason) {
 int jacobian_function(N_Vector u, N_Vector fu, SUNMatrix, void* user_data, N_Vector, N_Vector) {
   auto* ctx = static_cast<NewtonContext*>(user_data);
   const long n = N_VGetLength_Serial(u);
-  ctx->residual_norms.push_back(inf_norm(N_VGetArrayPointer_Serial(fu), n));
+  ctx->residual_norms.push_back(residual_norm(*ctx, N_VGetArrayPointer_Serial(fu), n));
   if (stagnated(ctx->residual_norms, ctx->stagnation_iterations))
     return stop_solve(ctx, "no progress in " + std::to_string(ctx->stagnation_iterations) + " iterations");
   if (diverging(ctx->residual_norms, ctx->divergence_factor)) {
@@ -329,12 +336,16 @@ void error_handler(int, const char*, const char*, char* msg, void* user_data) {
 
 // Where a failed increment left its largest residual: the node (and a region it belongs to) or
 // the hinge equation, so a user can find it in the VTU output.
-std::string largest_residual_location(const Assembler& assembler, const Eigen::VectorXd& R) {
+// The hinge's equation is weighed as in the stopping tests (moment_lever) and reported in N·mm.
+std::string largest_residual_location(const Assembler& assembler, const Eigen::VectorXd& R,
+                                      double moment_lever = 1.0) {
   if (R.size() == 0) return {};
+  Eigen::VectorXd weighed = R.cwiseAbs();
+  if (assembler.theta_equation() >= 0) weighed[assembler.theta_equation()] /= moment_lever;
   Eigen::Index worst = 0;
-  const double r = R.cwiseAbs().maxCoeff(&worst);
+  weighed.maxCoeff(&worst);
   std::ostringstream os;
-  os << "largest residual " << r;
+  os << "largest residual " << std::abs(R[worst]);
   if (worst == assembler.theta_equation()) {
     os << " N·mm in the hinge moment equation";
     return os.str();
@@ -364,6 +375,7 @@ class NewtonSolver {
     ctx_.linear = &linear;
     ctx_.K = assembler.pattern();
     ctx_.theta_equation = assembler.theta_equation();
+    ctx_.moment_lever = options.moment_lever;
     ctx_.max_hinge_step = options.max_hinge_step;
     ctx_.energy_search_tolerance = options.energy_line_search;
     ctx_.chord_below = options.chord_below;
@@ -453,7 +465,7 @@ class NewtonSolver {
         return false;
       }
     }
-    const double r0 = R.size() ? R.cwiseAbs().maxCoeff() : 0.0;
+    const double r0 = R.size() ? residual_norm(ctx_, R) : 0.0;
     const double ref = std::max({r0, details.external_force_norm, 1e-300});
     const double target = std::max(options_.residual_tolerance * ref,
                                    options_.absolute_residual_tolerance);
@@ -465,6 +477,7 @@ class NewtonSolver {
       return true;
     }
     N_VConst(1.0 / ref, fscale_);
+    if (ctx_.theta_equation >= 0) N_VGetArrayPointer_Serial(fscale_)[ctx_.theta_equation] /= ctx_.moment_lever;
     KINSetFuncNormTol(kmem_, target / ref);
     Eigen::Map<Eigen::VectorXd>(N_VGetArrayPointer_Serial(u_), n_) = z;
     const int flag = KINSol(kmem_, u_, line_search ? KIN_LINESEARCH : KIN_NONE, uscale_, fscale_);
@@ -479,14 +492,14 @@ class NewtonSolver {
       const bool valid = ctx_.assembler->residual(z_new, loads, R, &details);
       ctx_.assembly_seconds += seconds_since(t0);
       if (valid) {
-        const double r = R.cwiseAbs().maxCoeff();
+        const double r = residual_norm(ctx_, R);
         record.residual_norms.push_back(r);
         // KIN_STEP_LT_STPTOL only means the step stalled: accept it when the residual is small.
         ok = r <= (flag == KIN_STEP_LT_STPTOL ? 10.0 : 1.0) * target * (1.0 + 1e-12);
         if (!ok) {
           std::ostringstream msg;
           msg << "Newton stopped at ||R|| = " << r << " N > tolerance " << target << " N, "
-              << largest_residual_location(*ctx_.assembler, R);
+              << largest_residual_location(*ctx_.assembler, R, ctx_.moment_lever);
           record.message = msg.str();
         }
       }
@@ -499,7 +512,7 @@ class NewtonSolver {
       std::free(flag_name);
       const auto t0 = Clock::now();
       if (ctx_.assembler->residual(z_new, loads, R))
-        record.message += "; " + largest_residual_location(*ctx_.assembler, R);
+        record.message += "; " + largest_residual_location(*ctx_.assembler, R, ctx_.moment_lever);
       ctx_.assembly_seconds += seconds_since(t0);
     }
     if (!ok && options_.stall_acceptance > 0.0 && ctx_.best_iterate.size() == n_ &&
@@ -510,7 +523,7 @@ class NewtonSolver {
       ctx_.assembly_seconds += seconds_since(t0);
       if (valid) {
         z_new = ctx_.best_iterate;
-        record.residual_norms.push_back(R.cwiseAbs().maxCoeff());
+        record.residual_norms.push_back(residual_norm(ctx_, R));
         char ratio[48];
         std::snprintf(ratio, sizeof ratio, "%.3g times the tolerance", ctx_.best_norm / target);
         record.message = std::string("at its best iterate, ") + ratio + " (" + record.message + ")";
@@ -693,6 +706,8 @@ std::string SolveSummary::report() const {
 
 SolveSummary solve(const Problem& problem, const SolverOptions& options, State* state_in) {
   const auto t_start = Clock::now();
+  if (!(options.moment_lever > 0.0) || !std::isfinite(options.moment_lever))
+    throw std::invalid_argument("solver option moment_lever must be positive and finite (mm)");
   // Validates; surface-contact candidates from where the solve starts.
   const bool resumes = state_in && state_in->initialized &&
                        state_in->displacement.cols() == problem.mesh.num_nodes();
@@ -793,13 +808,13 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
         const bool start_ok = assembler.residual(z, loads, R_start);
         ctx.assembly_seconds += seconds_since(t0);
         if (start_ok && R_start.size() > 0 &&
-            R_start.cwiseAbs().maxCoeff() > options.absolute_residual_tolerance) {
+            residual_norm(ctx, R_start) > options.absolute_residual_tolerance) {
           ++predictor_solves;
           if (tangent_prediction(assembler, linear, ctx, start, target, fraction, next, loads, z_last, guess)) {
             const auto t1 = Clock::now();
             const bool guess_ok = assembler.residual(guess, loads, R_guess);
             ctx.assembly_seconds += seconds_since(t1);
-            if (guess_ok && R_guess.cwiseAbs().maxCoeff() < R_start.cwiseAbs().maxCoeff()) z = guess;
+            if (guess_ok && residual_norm(ctx, R_guess) < residual_norm(ctx, R_start)) z = guess;
           }
         }
       }
@@ -825,7 +840,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
           if (assembler.theta_equation() >= 0 && loads.hinge_mode == HingeMode::angle)
             parabola[assembler.theta_equation()] = loads.hinge_angle;
           if (assembler.residual(parabola, loads, R_parabola) &&
-              R_parabola.cwiseAbs().maxCoeff() < R_guess.cwiseAbs().maxCoeff())
+              residual_norm(ctx, R_parabola) < residual_norm(ctx, R_guess))
             z = parabola;
         }
         ctx.assembly_seconds += seconds_since(t0);

@@ -34,6 +34,13 @@ struct SolverOptions {
   // alone where the force scale is known (the arm does).
   double residual_tolerance = 1e-8;
   double absolute_residual_tolerance = 1e-10;   // N
+  // Lever arm (mm) at which the hinge's moment equation (N·mm) enters these tests and every other
+  // ‖R‖∞ of the solver: its residual counts as |R_θ| / moment_lever N. At 1 a moment residual of
+  // 0.02 N·mm weighs as much as a nodal force of 0.02 N, which on a forearm is the force of 0.1
+  // mN at 200 mm from the axis, so Newton iterates on the moment alone once the forces have
+  // converged. The Newton steps themselves do not depend on it (only KINSOL's line search,
+  // which weighs the residual the same way).
+  double moment_lever = 1.0;
   double step_tolerance = 1e-12;                // scaled Newton step (relative to model size)
   int max_newton_iterations = 25;
   // KINSOL globalization: full Newton steps (KIN_NONE) or backtracking line search on ||F||
