@@ -122,10 +122,10 @@ fe::SolverOptions arm_solver_options() {
   // The hinge's moment residual weighed as its force at 10 mm (fe::SolverOptions::moment_lever),
   // less than any muscle's moment arm about the elbow (the anconeus' 14.8 mm is the smallest,
   // docs/arm_geometry.md), so the moment test stays at least as strict as the force test at the
-  // insertions. At 1 mm Newton went
-  // on for the moment alone at the end of most increments. Over the 16-point sample 6,593 Newton
-  // iterations against 7,779, no point slower, r the same to 4 digits and the angles to 0.003°;
-  // at the paper's optimum 385 against 431 (docs/arm.md "The moment weighed at a lever").
+  // insertions. At 1 mm Newton went on for the moment alone at the end of many increments. Over
+  // the 16-point sample 6,593 Newton iterations against 7,779, no point slower, r the same to 4
+  // digits and the angles to 0.003°; at the paper's optimum 385 against 431 (docs/arm.md "The
+  // moment weighed at a lever").
   o.moment_lever = 10.0;
   // One thread per design point: a study runs as many design points at once as there are cores.
   o.assembly_threads = 1;

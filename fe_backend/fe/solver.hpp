@@ -188,7 +188,8 @@ struct IncrementRecord {
   double load_fraction = 0.0;          // end of the increment, in (0, 1]
   bool converged = false;
   int newton_iterations = 0;
-  std::vector<double> residual_norms;  // ||R||_inf (N) at the start of each Newton iteration + final
+  // ||R||_inf (N; the moment over moment_lever) at the start of each Newton iteration + final
+  std::vector<double> residual_norms;
   std::string message;                 // why it failed, or which attempt solved it
   bool stall_accepted = false;         // ended at its best iterate (SolverOptions::stall_acceptance)
 };
