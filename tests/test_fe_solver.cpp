@@ -624,7 +624,7 @@ std::pair<double, double> end_residuals(const Problem& p, const State& state) {
 
 // SolverOptions::moment_lever: the hinge's moment residual counts as its force at the lever arm.
 // Newton then stops where the forces are within the tolerance and the moment within the tolerance
-// times the lever, iterations before the plain test (the steps are the same), at an angle within
+// times the lever, sooner than with the plain test (the steps are the same), at an angle within
 // that moment over the hinge's condensed stiffness of the tight equilibrium.
 TEST(FeSolver, MomentLeverWeighsTheHingeEquationAsAForce) {
   Problem p = bar_on_a_lever();
