@@ -163,8 +163,9 @@ TEST(ArmCoarseProtocol, EnergyLineSearchReachesTheSameEquilibriaInFewerIteration
 // A design point started from a neighbouring point's step equilibria (run_protocol_from): the
 // paper's optimum from the point whose biceps pre-stretch is 0.05 higher. Each step then starts
 // near this point's equilibrium and converges from there, and the protocol reaches the
-// equilibria the path reaches, against run_protocol of the same point. Measured 2026-12-22: 69
-// Newton iterations against 431, the angles the same to 0.001°. About 60 s (label slow).
+// equilibria the path reaches, against run_protocol of the same point. Measured 2026-12-22: 65
+// Newton iterations against 384 (69 against 431 before the moment lever), the angles the same to
+// 0.001°. About 60 s (label slow).
 TEST(ArmCoarseProtocol, StartsFromANeighbouringDesignPointReachTheEquilibriaOfThePath) {
   const ArmModel model = build_arm(ArmOptions{});
   Prestretch neighbour = kPaperOptimum;
@@ -192,11 +193,12 @@ TEST(ArmCoarseProtocol, StartsFromANeighbouringDesignPointReachTheEquilibriaOfTh
   std::printf("from the neighbour: %d Newton iterations, r %.4f; along the path: %d, r %.4f\n", warm.newton_iterations(),
               warm.r, path.newton_iterations(), path.r);
 
-  // From its own step states every step starts in equilibrium. Only the release of LS-6's held
-  // hinge starts above the tolerance (0.068 N·mm in the moment equation against 0.02): 3 Newton
-  // iterations, measured 2026-12-22.
+  // From its own step states every step starts in equilibrium, up to the release of LS-6's held
+  // hinge (0.068 N·mm in the moment equation: 3 Newton iterations before the moment lever of
+  // 2026-12-22, within the tolerance since).
   const ProtocolSummary again = run_protocol_from(model, neighbour, neighbour_ends);
   ASSERT_TRUE(again.converged) << again.failed_step << ": " << again.message;
+  std::printf("from its own step states: %d Newton iterations\n", again.newton_iterations());
   EXPECT_LE(again.newton_iterations(), 10);
   EXPECT_NEAR(again.r, n.r, 1e-5);
 

@@ -98,7 +98,7 @@ double residual_norm(const NewtonContext& ctx, const Eigen::VectorXd& R) {
 // Every state KINSOL evaluates is a candidate for SolverOptions::stall_acceptance.
 void keep_if_best(NewtonContext& ctx, const Eigen::Ref<const Eigen::VectorXd>& z, const Eigen::VectorXd& R) {
   if (!ctx.keep_best) return;
-  const double r = R.size() ? residual_norm(ctx, R) : 0.0;
+  const double r = residual_norm(ctx, R);
   if (!(r < ctx.best_norm)) return;
   ctx.best_norm = r;
   ctx.best_iterate = z;
@@ -338,7 +338,7 @@ void error_handler(int, const char*, const char*, char* msg, void* user_data) {
 // the hinge equation, so a user can find it in the VTU output.
 // The hinge's equation is weighed as in the stopping tests (moment_lever) and reported in N·mm.
 std::string largest_residual_location(const Assembler& assembler, const Eigen::VectorXd& R,
-                                      double moment_lever = 1.0) {
+                                      double moment_lever) {
   if (R.size() == 0) return {};
   Eigen::VectorXd weighed = R.cwiseAbs();
   if (assembler.theta_equation() >= 0) weighed[assembler.theta_equation()] /= moment_lever;
@@ -465,7 +465,7 @@ class NewtonSolver {
         return false;
       }
     }
-    const double r0 = R.size() ? residual_norm(ctx_, R) : 0.0;
+    const double r0 = residual_norm(ctx_, R);
     const double ref = std::max({r0, details.external_force_norm, 1e-300});
     const double target = std::max(options_.residual_tolerance * ref,
                                    options_.absolute_residual_tolerance);
@@ -807,8 +807,7 @@ SolveSummary solve(const Problem& problem, const SolverOptions& options, State* 
         const auto t0 = Clock::now();
         const bool start_ok = assembler.residual(z, loads, R_start);
         ctx.assembly_seconds += seconds_since(t0);
-        if (start_ok && R_start.size() > 0 &&
-            residual_norm(ctx, R_start) > options.absolute_residual_tolerance) {
+        if (start_ok && residual_norm(ctx, R_start) > options.absolute_residual_tolerance) {
           ++predictor_solves;
           if (tangent_prediction(assembler, linear, ctx, start, target, fraction, next, loads, z_last, guess)) {
             const auto t1 = Clock::now();
