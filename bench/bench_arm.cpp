@@ -49,6 +49,7 @@
 
 #include "fe_backend/arm/arm_model.hpp"
 #include "fe_backend/arm/protocol.hpp"
+#include "fe_backend/fe/cholmod_solver.hpp"
 
 using namespace prestretch;
 
@@ -122,6 +123,8 @@ int main(int argc, char** argv) {
     else levels.push_back(a);
   }
   if (levels.empty()) levels = {"coarse"};
+  // They set the factorization's speed, and their rounding the Newton path (fe::blas_kernels).
+  std::printf("bench_arm BLAS kernels %s\n", fe::blas_kernels().c_str());
   try {
     const arm::Prestretch p = arm::parse_prestretch(pre);
     for (const std::string& level : levels) {

@@ -14,6 +14,7 @@
 
 #include "fe_backend/arm/protocol.hpp"
 #include "fe_backend/arm/scenarios.hpp"
+#include "fe_backend/fe/cholmod_solver.hpp"
 #include "fe_backend/fe/contact.hpp"
 
 using namespace prestretch;
@@ -245,6 +246,8 @@ TEST(ArmProtocol, ImplausibleInsertionForceFailsTheStep) {
   EXPECT_NE(s.first_attempt_failure.find("spurious equilibrium"), std::string::npos);
   EXPECT_EQ(s.retried, "with 16 activation pieces");
   EXPECT_EQ(s.to_json().at("retried"), "with 16 activation pieces");
+  // The summary names the BLAS kernels its Newton counts belong to.
+  EXPECT_EQ(s.to_json().at("blas_kernels"), prestretch::fe::blas_kernels());
   EXPECT_NE(s.report().find("retried with 16 activation pieces"), std::string::npos);
   o.retry_activation_pieces = 0;
   EXPECT_EQ(run_protocol(standin(), {{"bi", 0.1}, {"tr", 0.1}}, o).retried, "with a contact onset of 0.25 mm");

@@ -5,7 +5,10 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <algorithm>
+#include <cctype>
 #include <cstdio>
+#include <cstdlib>
 #include <random>
 #include <thread>
 #include <vector>
@@ -391,4 +394,21 @@ TEST(FeLinearSolver, TooManyRegularizedPivotsFallBackToTheUniformShift) {
   EXPECT_EQ(solver.last_regularized_pivots(), 0);
   ASSERT_TRUE(solver.solve(b.data(), x.data()));
   EXPECT_LT(relative_error(A, x, b), 1e-8);
+}
+
+// blas_kernels() is OpenBLAS's own name for the kernels it runs. ctest runs this test a second
+// time with OPENBLAS_CORETYPE=Prescott (blas_kernels_forced: the SSE3 kernels, which every x86-64
+// CPU runs), where OpenBLAS must have taken that choice and the name must say so.
+TEST(FeLinearSolver, BlasKernelsAreOpenBlasChoice) {
+  const std::string kernels = blas_kernels();
+  EXPECT_FALSE(kernels.empty());
+  EXPECT_NE(kernels, "unknown");
+  std::printf("BLAS kernels: %s\n", kernels.c_str());
+  const char* forced = std::getenv("OPENBLAS_CORETYPE");
+  if (!forced) return;
+  auto lower = [](std::string t) {
+    std::transform(t.begin(), t.end(), t.begin(), [](unsigned char c) { return std::tolower(c); });
+    return t;
+  };
+  EXPECT_EQ(lower(kernels), lower(forced));
 }

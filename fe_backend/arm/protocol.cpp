@@ -12,6 +12,7 @@
 
 #include "fe_backend/arm/geometry.hpp"
 #include "fe_backend/fe/assembly.hpp"
+#include "fe_backend/fe/cholmod_solver.hpp"
 #include "fe_backend/fe/contact.hpp"
 #include "fe_backend/fe/surface_contact.hpp"
 #include "fe_backend/fe/forces.hpp"
@@ -164,7 +165,8 @@ nlohmann::json ProtocolSummary::to_json() const {
                    {"M_E", elbow_moment_Nmm},             {"theta_ls3", theta_ls3}, {"theta_ex", theta_ex},
                    {"theta_fl", theta_fl},   {"flexion", flexion},     {"extension", extension},
                    {"rom", rom},             {"r", r},                 {"wall_seconds", wall_seconds},
-                   {"num_nodes", num_nodes}, {"num_tets", num_tets},   {"num_equations", num_equations}};
+                   {"num_nodes", num_nodes}, {"num_tets", num_tets},   {"num_equations", num_equations},
+                   {"blas_kernels", fe::blas_kernels()}};
   j["steps"] = nlohmann::json::array();
   for (const StepRecord& s : steps) j["steps"].push_back(s.to_json());
   if (!first_attempt_failure.empty()) {

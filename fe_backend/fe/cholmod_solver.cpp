@@ -480,6 +480,14 @@ long CholmodSolver::factor_nonzeros() const {
   return static_cast<long>(impl_->common.lnz);
 }
 
+// OpenBLAS's own query (its cblas.h, which CHOLMOD's build does not otherwise need).
+extern "C" char* openblas_get_corename(void);
+
+std::string blas_kernels() {
+  const char* name = openblas_get_corename();
+  return name && *name ? name : "unknown";
+}
+
 std::string CholmodSolver::ordering() const {
   if (!impl_->L) return "none";
   switch (impl_->ordering) {

@@ -142,4 +142,11 @@ bool solve_with_bounded_entry(CholmodSolver& solver, long n, const double* b, do
                               double bound, bool* limited = nullptr,
                               double relative_tolerance = 0.0);
 
+// OpenBLAS's name for the kernels it chose for this CPU ("Haswell", "SkylakeX", ...; the
+// environment variable OPENBLAS_CORETYPE chooses others when the library loads). The
+// factorization spends most of its time in them, and their rounding is part of every Newton
+// path: counts of Newton iterations repeat only with the same kernels (docs/arm.md, "The BLAS
+// kernels").
+std::string blas_kernels();
+
 }  // namespace prestretch::fe
