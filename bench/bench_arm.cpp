@@ -5,9 +5,9 @@
 //           [--gravity-increments N] [--follow-past-elbow MM] [--stall-acceptance F]
 //           [--moment-lever MM] [--verbose]
 // One design point LS-1 ... LS-6 per mesh level (default: coarse, at the paper's optimal design
-// an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): wall time, Newton iterations, FE
-// solves, peak RSS, and the time per Newton iteration split into assembly, factorization and
-// solve. Goals (issue 4): coarse <= 5 s on one core, medium <= 60 s, fine <= 1 h.
+// an=0.41137, bi=0.1574, ba=0.35413, br=0.19412, tr=0.4252): the BLAS kernels, wall time, Newton
+// iterations, FE solves, peak RSS, and the time per Newton iteration split into assembly,
+// factorization and solve. Goals (issue 4): coarse <= 5 s on one core, medium <= 60 s, fine <= 1 h.
 // --pieces N: activation changes in N pieces (ProtocolOptions::activation_pieces); --held: no
 // free-hinge ramp first (ProtocolOptions::free_ramp = false); --reuse: factorizations reused as
 // MINRES preconditioners (SolverOptions::reuse_factorization); --max-hinge-step DEG: the Newton
@@ -123,7 +123,8 @@ int main(int argc, char** argv) {
     else levels.push_back(a);
   }
   if (levels.empty()) levels = {"coarse"};
-  // They set the factorization's speed, and their rounding the Newton path (fe::blas_kernels).
+  // The BLAS kernels set the factorization's speed, and their rounding the Newton path
+  // (fe::blas_kernels).
   std::printf("bench_arm BLAS kernels %s\n", fe::blas_kernels().c_str());
   try {
     const arm::Prestretch p = arm::parse_prestretch(pre);
