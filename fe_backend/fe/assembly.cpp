@@ -6,6 +6,7 @@
 #include <cmath>
 #include <exception>
 #include <functional>
+#include <map>
 #include <queue>
 #include <unordered_map>
 #include <stdexcept>
@@ -223,12 +224,18 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
   follow_weights();
 
   // Surface-contact candidates where the solve starts: each couples a slave node to the three
-  // nodes of a master triangle.
+  // nodes of a master triangle. A body is the master of several contacts (one per other body
+  // that may touch it), so its surface is found once.
   {
     Eigen::Matrix3Xd x = mesh.nodes;
     if (start_displacement && start_displacement->cols() == nn) x += *start_displacement;
-    for (const SurfaceContact& c : problem.surface_contacts)
-      surface_contacts_.emplace_back(mesh, c, x, carried_);
+    std::map<std::vector<std::string>, MasterSurface> masters;
+    for (const SurfaceContact& c : problem.surface_contacts) {
+      auto it = masters.find(c.master_regions);
+      if (it == masters.end())
+        it = masters.emplace(c.master_regions, master_surface(mesh, c, carried_)).first;
+      surface_contacts_.emplace_back(mesh, c, it->second, x, carried_);
+    }
   }
 
   // Node adjacency: b and c couple when some volume group has both among the nodes of its tets
@@ -487,10 +494,23 @@ void Assembler::build_scatter_tables() {
   if (sizeof(std::array<int, 2>) * 78 * static_cast<std::size_t>(ne) +
           sizeof(std::array<int, 11>) * group_pairs > kMaxScatterBytes)
     return;
-  // Position of ∂r_(a,r)/∂x_(b,s) in the values, as add_block stores it; -1: not stored.
-  auto position = [&](int a, int r, int b, int s) {
-    const int i = equation_[3 * a + r], j = equation_[3 * b + s];
-    return i >= 0 && j >= 0 && i <= j ? pattern_.find(i, j) : -1;
+  // Positions of ∂r_(a,0..2)/∂x_(b,s) in the values, as add_block stores them; -1: not stored.
+  // Where a's three components are free they are consecutive rows of every column, so one search
+  // finds all three (as in add_block's fast path).
+  auto positions = [&](int a, int b, int s, int* at) {
+    at[0] = at[1] = at[2] = -1;
+    const int j = equation_[3 * b + s];
+    if (j < 0) return;
+    const int i0 = equation_[3 * a];
+    if (i0 >= 0 && equation_[3 * a + 1] == i0 + 1 && equation_[3 * a + 2] == i0 + 2 && i0 + 2 <= j) {
+      const int p = pattern_.find(i0, j);
+      if (p >= 0) at[0] = p, at[1] = p + 1, at[2] = p + 2;
+      return;
+    }
+    for (int r = 0; r < 3; ++r) {
+      const int i = equation_[3 * a + r];
+      if (i >= 0 && i <= j) at[r] = pattern_.find(i, j);
+    }
   };
   tet_scatter_ptr_.assign(ne + 1, 0);
   tet_scatter_.clear();
@@ -500,9 +520,11 @@ void Assembler::build_scatter_tables() {
     for (int a : t) tet_carried_[e] = tet_carried_[e] || carried_[a];
     if (!tet_carried_[e])
       for (int c = 0; c < 12; ++c)
-        for (int r = 0; r < 12; ++r) {
-          const int at = position(t[r / 3], r % 3, t[c / 3], c % 3);
-          if (at >= 0) tet_scatter_.push_back({r + 12 * c, at});
+        for (int n = 0; n < 4; ++n) {
+          int at[3];
+          positions(t[n], t[c / 3], c % 3, at);
+          for (int r = 0; r < 3; ++r)
+            if (at[r] >= 0) tet_scatter_.push_back({3 * n + r + 12 * c, at[r]});
         }
     tet_scatter_ptr_[e + 1] = tet_scatter_.size();
   }
@@ -518,11 +540,10 @@ void Assembler::build_scatter_tables() {
         for (int j = 0; j < count; ++j) {
           std::array<int, 11> pair{i, j};
           bool stored = false;
-          for (int s = 0; s < 3; ++s)
-            for (int r = 0; r < 3; ++r) {
-              pair[2 + r + 3 * s] = position(nodes[i], r, nodes[j], s);
-              stored = stored || pair[2 + r + 3 * s] >= 0;
-            }
+          for (int s = 0; s < 3; ++s) {
+            positions(nodes[i], nodes[j], s, pair.data() + 2 + 3 * s);
+            for (int r = 0; r < 3; ++r) stored = stored || pair[2 + r + 3 * s] >= 0;
+          }
           if (stored) group_pairs_.push_back(pair);
         }
     group_scatter_ptr_[g + 1] = group_pairs_.size();

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <unordered_map>
 
 namespace prestretch::fe {
@@ -254,8 +255,12 @@ SurfaceContactMasters surface_contact_masters(const Problem& problem) {
   out.carried.assign(problem.mesh.num_nodes(), 0);
   if (problem.hinge)
     for (int a : problem.mesh.node_set(problem.hinge->node_set)) out.carried[a] = 1;
-  for (const SurfaceContact& c : problem.surface_contacts)
-    out.masters.push_back(master_surface(problem.mesh, c, out.carried));
+  // A body is the master of several contacts (one per other body that may touch it).
+  std::map<std::vector<std::string>, std::size_t> first;
+  for (const SurfaceContact& c : problem.surface_contacts) {
+    const auto [it, added] = first.emplace(c.master_regions, out.masters.size());
+    out.masters.push_back(added ? master_surface(problem.mesh, c, out.carried) : out.masters[it->second]);
+  }
   return out;
 }
 
