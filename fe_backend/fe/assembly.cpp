@@ -6,7 +6,6 @@
 #include <cmath>
 #include <exception>
 #include <functional>
-#include <map>
 #include <queue>
 #include <unordered_map>
 #include <stdexcept>
@@ -224,18 +223,13 @@ Assembler::Assembler(const Problem& problem, const Eigen::Matrix3Xd* start_displ
   follow_weights();
 
   // Surface-contact candidates where the solve starts: each couples a slave node to the three
-  // nodes of a master triangle. A body is the master of several contacts (one per other body
-  // that may touch it), so its surface is found once.
-  {
+  // nodes of a master triangle (the master bodies found once each, surface_contact_masters).
+  if (!problem.surface_contacts.empty()) {
     Eigen::Matrix3Xd x = mesh.nodes;
     if (start_displacement && start_displacement->cols() == nn) x += *start_displacement;
-    std::map<std::vector<std::string>, MasterSurface> masters;
-    for (const SurfaceContact& c : problem.surface_contacts) {
-      auto it = masters.find(c.master_regions);
-      if (it == masters.end())
-        it = masters.emplace(c.master_regions, master_surface(mesh, c, carried_)).first;
-      surface_contacts_.emplace_back(mesh, c, it->second, x, carried_);
-    }
+    const SurfaceContactMasters masters = surface_contact_masters(problem);
+    for (std::size_t k = 0; k < problem.surface_contacts.size(); ++k)
+      surface_contacts_.emplace_back(mesh, problem.surface_contacts[k], masters.masters[k], x, carried_);
   }
 
   // Node adjacency: b and c couple when some volume group has both among the nodes of its tets
@@ -504,7 +498,11 @@ void Assembler::build_scatter_tables() {
     const int i0 = equation_[3 * a];
     if (i0 >= 0 && equation_[3 * a + 1] == i0 + 1 && equation_[3 * a + 2] == i0 + 2 && i0 + 2 <= j) {
       const int p = pattern_.find(i0, j);
-      if (p >= 0) at[0] = p, at[1] = p + 1, at[2] = p + 2;
+      if (p >= 0) {
+        at[0] = p;
+        at[1] = p + 1;
+        at[2] = p + 2;
+      }
       return;
     }
     for (int r = 0; r < 3; ++r) {
